@@ -12,9 +12,11 @@ Output layout (``out_dir``)::
     tables/runtime.{csv,md,tex}     wall-clock and throughput per (env, algorithm)
     tables/runs.csv                 every run: status, reason, per-run metrics
     tables/envs.csv                 per env: reference point (and whether derived), scales, data sources
+    tables/profiles.csv             performance profiles of normalised UT (fraction of runs > τ, 95% CI)
     plots/front_<env>.{png,pdf}     final-evaluation points and non-dominated fronts per algorithm
     plots/curves_<env>.{png,pdf}    UT and HV learning curves, mean ± std over seeds
     plots/aggregate.{png,pdf}       interval estimates
+    plots/profiles.{png,pdf}        performance profiles (score distributions) with bootstrap bands
     plots/poi.{png,pdf}             probability-of-improvement matrix
 
 Tables are byte-identical across builds of the same store (sorted envs and labels, fixed number formats,
@@ -338,6 +340,8 @@ class _Aggregate:
     notes: list[str]
     estimates: dict[str, dict[str, tuple[float, float, float]]] | None = None
     poi: dict[tuple[str, str], tuple[float, float, float]] | None = None
+    taus: np.ndarray | None = None
+    profiles: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None
 
 
 def _gap_warning(norm: Mapping[str, Any]) -> str:
@@ -413,9 +417,37 @@ def compute_aggregate(store: Store, run_m: _Metrics, *, reps: int, seed: int) ->
         agg.estimates = stats.interval_estimates(
             agg.scores, seed=seed, reps=reps, metrics=_AGGREGATES, confidence=CONFIDENCE
         )
+        agg.taus = profile_taus(agg.scores)
+        agg.profiles = stats.performance_profile(
+            agg.scores, agg.taus, seed=seed, reps=reps, confidence=CONFIDENCE
+        )
     if len(agg.labels) >= 2:
         agg.poi = stats.probability_of_improvement(agg.scores, seed=seed, reps=reps, confidence=CONFIDENCE)
     return agg
+
+
+def profile_taus(scores: Mapping[str, np.ndarray], n: int = 81) -> np.ndarray:
+    """Thresholds of the performance profiles: ``n`` points from min(0, lowest score) to max(1, highest).
+
+    Normalised UT puts ``random`` at 0 and the topline at 1, so the axis always spans that range and
+    stretches to cover every stored score; rounded to 4 decimals so the CSV is stable.
+    """
+    finite = np.concatenate([v[np.isfinite(v)].ravel() for v in scores.values()] or [np.zeros(0)])
+    low = min(0.0, float(finite.min())) if finite.size else 0.0
+    high = max(1.0, float(finite.max())) if finite.size else 1.0
+    return np.round(np.linspace(math.floor(low * 10) / 10, math.ceil(high * 10) / 10, n), 4)
+
+
+def profile_csv(agg: _Aggregate) -> str | None:
+    """Long CSV of the performance profiles: algo, tau, fraction of (run, task) scores > tau, CI."""
+    if agg.profiles is None or agg.taus is None:
+        return None
+    lines = ["algo,tau,fraction,ci_low,ci_high"]
+    for label in agg.labels:
+        point, low, high = agg.profiles[label]
+        for t, p, lo, hi in zip(agg.taus, point, low, high, strict=True):
+            lines.append(f"{label},{t:.4f},{p:.4f},{lo:.4f},{hi:.4f}")
+    return "\n".join(lines) + "\n"
 
 
 def _aggregate_status(agg: _Aggregate) -> str | None:
@@ -685,6 +717,8 @@ def _plots(store: Store, curves: pd.DataFrame, agg: _Aggregate | None, out: _Out
             )
     if agg is not None and agg.estimates is not None:
         save(plots.interval_figure(agg.estimates, palette), "aggregate")
+    if agg is not None and agg.profiles is not None and agg.taus is not None:
+        save(plots.profile_figure(agg.taus, agg.profiles, palette), "profiles")
     if agg is not None and agg.poi is not None:
         save(plots.poi_figure(agg.poi, agg.labels), "poi")
     return notes
@@ -874,6 +908,9 @@ def _write_tables(
     if "csv" in out.formats:
         out.text("tables/runs.csv", runs_csv(store, run_m))
         out.text("tables/envs.csv", envs_csv(store))
+        profile = profile_csv(agg)
+        if profile is not None:
+            out.text("tables/profiles.csv", profile)
     excluded = _excluded_table(store)
     return [*per_env, *ed_tabs, agg_tab, poi_tab, run_tab, *([excluded] if excluded.rows else [])]
 

@@ -189,6 +189,33 @@ def interval_figure(
     return fig
 
 
+def profile_figure(
+    taus: np.ndarray,
+    profiles: Mapping[str, tuple[np.ndarray, np.ndarray, np.ndarray]],
+    palette: Mapping[str, tuple[float, float, float, float]],
+) -> Figure:
+    """rliable-style performance profiles: fraction of (run, task) normalised-UT scores above τ, with bands.
+
+    Args:
+        taus: ``ndarray[n]`` thresholds.
+        profiles: label -> (profile, low, high), each ``ndarray[n]``, as :func:`morlbench.stats.performance_profile`.
+        palette: label -> colour.
+    """
+    fig = Figure(figsize=(5.2, 3.4), layout="constrained")
+    ax = fig.subplots()
+    for label, (point, low, high) in profiles.items():
+        colour = palette[label]
+        ax.plot(taus, point, color=colour, linewidth=1.5, label=label)
+        ax.fill_between(taus, low, high, color=colour, alpha=0.2, linewidth=0)
+    ax.set_xlabel("normalised UT (τ)")
+    ax.set_ylabel("fraction of runs with score > τ")
+    ax.set_ylim(-0.02, 1.02)
+    ax.grid(True, linewidth=0.3, alpha=0.5)
+    ax.legend(fontsize=8, frameon=False)
+    ax.set_title("Performance profiles, 95% stratified-bootstrap bands", fontsize=10)
+    return fig
+
+
 def poi_figure(poi: Mapping[tuple[str, str], Interval], labels: Sequence[str]) -> Figure:
     """Probability of improvement matrix: cell (X, Y) = P(X > Y), interval below the point."""
     n = len(labels)

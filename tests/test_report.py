@@ -353,6 +353,8 @@ def test_two_builds_are_byte_identical_with_plots(tmp_path):
         "plots/curves_toy.png",
         "plots/aggregate.pdf",
         "plots/poi.png",
+        "plots/profiles.pdf",
+        "tables/profiles.csv",
         "tables/metrics.tex",
         "tables/poi.md",
     } <= set(stems)
@@ -435,3 +437,21 @@ def test_variant_labels_name_the_rows(tmp_path):
     rows = read_csv(tmp_path / "out" / "tables" / "metrics.csv")
     assert float(cell(rows, env="toy", algo="morl-fb@no-pg-explore", metric="ut")["mean"]) == 2.0
     assert float(cell(rows, env="toy", algo="morl-fb@default", metric="ut")["mean"]) == 4.0
+
+
+def test_performance_profiles_are_the_fraction_of_scores_above_tau(tmp_path):
+    root = toy_store(tmp_path / "store")
+    build_report(root, tmp_path / "out", reps=REPS, seed=3, plots=False)
+    rows = read_csv(tmp_path / "out" / "tables" / "profiles.csv")
+    agg = read_csv(tmp_path / "out" / "tables" / "aggregate.csv")
+    algos = sorted({r["algo"] for r in rows})
+    assert algos and algos == sorted({r["algo"] for r in agg})
+    for algo in algos:
+        mine = [r for r in rows if r["algo"] == algo]
+        taus = [float(r["tau"]) for r in mine]
+        fracs = [float(r["fraction"]) for r in mine]
+        assert taus == sorted(taus) and taus[0] <= 0.0 and taus[-1] >= 1.0
+        assert all(a >= b for a, b in zip(fracs, fracs[1:]))  # a survival function never rises
+        assert fracs[-1] == 0.0  # the top threshold is at or above every score
+        for r in mine:
+            assert float(r["ci_low"]) <= float(r["fraction"]) + 1e-9 <= float(r["ci_high"]) + 2e-9
