@@ -357,7 +357,16 @@ def _fault(p: RunPlan | None = None) -> _Fault | None:
 
 
 def _hang(flag: _StopFlag, limit_s: float = 600.0) -> None:
-    """The ``hang`` fault: block until a stop signal sets ``flag``."""
+    """The ``hang`` fault: block until a stop signal sets ``flag``.
+
+    If ``MORLBENCH_FAULT_READY`` names a directory, a file named after this process id is created
+    in it when the hang begins, so a test can send its signal while the run waits at the fault step
+    (a signal that came earlier would stop the run at an earlier step).
+    """
+    ready = os.environ.get("MORLBENCH_FAULT_READY")
+    if ready:
+        Path(ready).mkdir(parents=True, exist_ok=True)
+        (Path(ready) / str(os.getpid())).touch()
     deadline = time.monotonic() + limit_s
     while flag.signum is None and time.monotonic() < deadline:
         time.sleep(0.01)

@@ -415,11 +415,13 @@ def test_p10_sigterm_and_sigint_checkpoint_and_resume_identically(tmp_path, refe
     procs = {}
     for seed, sig in ((0, signal.SIGTERM), (1, signal.SIGINT)):
         # Each run waits at step 200 (``hang``) until the signal arrives.
-        procs[seed] = (spawn(run_args(root, seed=seed), env={"MORLBENCH_FAULT": "hang@200"}), sig)
+        ready = tmp_path / f"hanging-{seed}"
+        env = {"MORLBENCH_FAULT": "hang@200", "MORLBENCH_FAULT_READY": str(ready)}
+        procs[seed] = (spawn(run_args(root, seed=seed), env=env), sig)
     try:
         for seed, (proc, sig) in procs.items():
-            run_dir = _run_dir(root, seed)
-            wait_for(lambda d=run_dir: 160 in ckpt_steps(d), 120, f"seed {seed} to pass step 160")
+            ready = tmp_path / f"hanging-{seed}"
+            wait_for(lambda r=ready: r.is_dir() and any(r.iterdir()), 120, f"seed {seed} to reach its hang at step 200")
             proc.send_signal(sig)
         for seed, (proc, sig) in procs.items():
             proc.communicate(timeout=120)

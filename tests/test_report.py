@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import csv
 import io
+import itertools
 import subprocess
 import sys
 from pathlib import Path
@@ -451,7 +452,7 @@ def test_performance_profiles_are_the_fraction_of_scores_above_tau(tmp_path):
         taus = [float(r["tau"]) for r in mine]
         fracs = [float(r["fraction"]) for r in mine]
         assert taus == sorted(taus) and taus[0] <= 0.0 and taus[-1] >= 1.0
-        assert all(a >= b for a, b in zip(fracs, fracs[1:]))  # a survival function never rises
+        assert all(a >= b for a, b in itertools.pairwise(fracs))  # a survival function never rises
         assert fracs[-1] == 0.0  # the top threshold is at or above every score
         for r in mine:
             assert float(r["ci_low"]) <= float(r["fraction"]) + 1e-9 <= float(r["ci_high"]) + 2e-9

@@ -17,7 +17,6 @@ import pandas as pd
 import pytest
 
 from _runs import (
-    ckpt_steps,
     invoke,
     live_group_members,
     manifest,
@@ -278,6 +277,7 @@ def _submitit_case(tmp_path, monkeypatch, **backend_opts):
     planned = runner.plan(req)
     spec = executors.RunSpec(req, planned.run_dir, "random")
     monkeypatch.setenv("MORLBENCH_FAULT", "hang@200")  # the first attempt waits at step 200 for the signal
+    monkeypatch.setenv("MORLBENCH_FAULT_READY", str(tmp_path / "hanging"))
     backend = executors.SlurmBackend(folder=tmp_path / "submitit", cluster="local", **backend_opts)
     (handle,) = backend.submit_all([spec])
     return planned.run_dir, handle
@@ -293,6 +293,7 @@ def _check_requeued(tmp_path, monkeypatch, run_dir, handle, case):
     assert m["status"] == "complete" and m["resumes"] == [200]
     assert (run_dir / "stderr.log").read_text().count("=== ") == 2  # one log header per attempt
     monkeypatch.delenv("MORLBENCH_FAULT")
+    monkeypatch.delenv("MORLBENCH_FAULT_READY")
     ref = runner.run_one(request(tmp_path / "ref"))
     pd.testing.assert_frame_equal(returns(run_dir), returns(ref.run_dir))
 
@@ -304,7 +305,9 @@ def test_submitit_local_executor_preemption_checkpoints_requeues_and_resumes(tmp
     forwards it to the ``morlbench run`` child; the child checkpoints and exits, submitit
     requeues the job, and the requeued job resumes the run to the same returns."""
     run_dir, handle = _submitit_case(tmp_path, monkeypatch, time_min=20, signal_delay_s=60)
-    wait_for(lambda: 160 in ckpt_steps(run_dir) and (run_dir / ".lock").exists(), 120, "the run to pass step 160")
+    hanging = tmp_path / "hanging"
+    wait_for(lambda: hanging.is_dir() and any(hanging.iterdir()) and (run_dir / ".lock").exists(), 120,
+             "the run to wait at step 200")
     child = int((run_dir / ".lock").read_text().split()[1])
     os.kill(_ppid(child), signal.SIGUSR2)  # the job process: submitit's handler runs there
     _check_requeued(tmp_path, monkeypatch, run_dir, handle, "preempted")
@@ -505,13 +508,15 @@ def test_a_sweep_whose_parent_is_sigkilled_resumes_exactly_the_missing_runs(tmp_
     root, ref_root = tmp_path / "runs", tmp_path / "ref"
     dirs = [runner.plan(request(root, seed=s)).run_dir for s in range(4)]
     parent = spawn([f"--results={root}", "sweep", str(path), "--jobs=2"],
-                   env={"MORLBENCH_FAULT": "hang@200:seed=2|3"}, start_new_session=True)
+                   env={"MORLBENCH_FAULT": "hang@200:seed=2|3", "MORLBENCH_FAULT_READY": str(tmp_path / "hanging")},
+                   start_new_session=True)
     try:
         def halfway() -> bool:
             done = all(d.exists() and (d / results.MANIFEST).exists() and runner.is_complete(d) for d in dirs[:2])
-            return done and all(160 in ckpt_steps(d) for d in dirs[2:])
+            hanging = tmp_path / "hanging"
+            return done and hanging.is_dir() and len(list(hanging.iterdir())) == 2
 
-        wait_for(halfway, 180, "2 complete runs and 2 runs past step 160")
+        wait_for(halfway, 180, "2 complete runs and 2 runs waiting at step 200")
         os.kill(parent.pid, signal.SIGKILL)
         parent.communicate(timeout=30)
         wait_for(lambda: not live_group_members(parent.pid), 60, "the orphaned children to stop")

@@ -65,8 +65,9 @@ def _algos() -> tuple[list[list], list[str], str]:
     rows = []
     for name in registry.names():
         cls = registry.load(name)
-        doc = ((cls.__module__ and __import__(cls.__module__, fromlist=["_"]).__doc__) or "").strip().splitlines()
-        rows.append([name, "/".join(sorted(cls.action_kinds)), doc[0] if doc else ""])
+        doc = ((cls.__module__ and __import__(cls.__module__, fromlist=["_"]).__doc__) or "").strip()
+        first = " ".join(doc.split("\n\n", 1)[0].split())  # the docstring's first paragraph, one line
+        rows.append([name, "/".join(sorted(cls.action_kinds)), first.replace("``", "")])
     return rows, ["algo", "actions", "description"], "Algorithms (morlbench run --algo NAME)"
 
 
