@@ -427,15 +427,15 @@ def compute_aggregate(store: Store, run_m: _Metrics, *, reps: int, seed: int) ->
 
 
 def profile_taus(scores: Mapping[str, np.ndarray], n: int = 81) -> np.ndarray:
-    """Thresholds of the performance profiles: ``n`` points from min(0, lowest score) to max(1, highest).
+    """Thresholds of the performance profiles: ``n`` points from min(0, lowest score) to max(100, highest).
 
-    Normalised UT puts ``random`` at 0 and the topline at 1, so the axis always spans that range and
-    stretches to cover every stored score; rounded to 4 decimals so the CSV is stable.
+    Normalised UT puts ``random`` at 0 and the topline at 100, so the axis always spans that range and
+    stretches to whole units to cover every stored score; rounded to 4 decimals so the CSV is stable.
     """
     finite = np.concatenate([v[np.isfinite(v)].ravel() for v in scores.values()] or [np.zeros(0)])
     low = min(0.0, float(finite.min())) if finite.size else 0.0
-    high = max(1.0, float(finite.max())) if finite.size else 1.0
-    return np.round(np.linspace(math.floor(low * 10) / 10, math.ceil(high * 10) / 10, n), 4)
+    high = max(100.0, float(finite.max())) if finite.size else 100.0
+    return np.round(np.linspace(math.floor(low), math.ceil(high), n), 4)
 
 
 def profile_csv(agg: _Aggregate) -> str | None:

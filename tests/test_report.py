@@ -451,7 +451,7 @@ def test_performance_profiles_are_the_fraction_of_scores_above_tau(tmp_path):
         mine = [r for r in rows if r["algo"] == algo]
         taus = [float(r["tau"]) for r in mine]
         fracs = [float(r["fraction"]) for r in mine]
-        assert taus == sorted(taus) and taus[0] <= 0.0 and taus[-1] >= 1.0
+        assert taus == sorted(taus) and taus[0] <= 0.0 and taus[-1] >= 100.0
         assert all(a >= b for a, b in itertools.pairwise(fracs))  # a survival function never rises
         assert fracs[-1] == 0.0  # the top threshold is at or above every score
         for r in mine:
