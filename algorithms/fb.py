@@ -73,7 +73,7 @@ from morlbench.core.fb import (
     to_sphere,
     twin_min,
 )
-from morlbench.core.nets import soft_update_
+from morlbench.core.nets import RunningMeans, soft_update_
 from morlbench.core.protocol import EnvHandle
 from morlbench.core.seeding import SeedBundle
 
@@ -192,8 +192,7 @@ class FB:
         self.updates = 0
         self.obs: np.ndarray | None = None
         self.z: torch.Tensor | None = None
-        self._sums: dict[str, float] = {}
-        self._counts: dict[str, int] = {}
+        self._means = RunningMeans()
         self._eval_seed = 0
         self._z_cache: dict[bytes, torch.Tensor] = {}
 
@@ -233,7 +232,7 @@ class FB:
                 self.episodes += 1
             if (self.steps >= cfg.start_steps and len(self.memory) >= cfg.batch_size
                     and self.steps % cfg.update_every == 0):
-                self._record(self.update())
+                self._means.add(self.update())
             if self.steps % cfg.log_every == 0 or self.steps == until_env_step:
                 yield self._diagnostics()
 
@@ -305,15 +304,9 @@ class FB:
         self.actor_opt.step()
         return loss.item()
 
-    def _record(self, diag: dict[str, float]) -> None:
-        for key, value in diag.items():
-            self._sums[key] = self._sums.get(key, 0.0) + value
-            self._counts[key] = self._counts.get(key, 0) + 1
-
     def _diagnostics(self) -> dict[str, float]:
         out = {"train/episodes": float(self.episodes), "train/updates": float(self.updates)}
-        out.update({k: v / self._counts[k] for k, v in self._sums.items()})
-        self._sums, self._counts = {}, {}
+        out.update(self._means.pop())
         return out
 
     # ------------------------------------------------------------------------- evaluation
@@ -381,5 +374,5 @@ class FB:
             getattr(self, key).bit_generator.state = value
         for key, value in state["gens"].items():
             getattr(self, key).set_state(value)
-        self._sums, self._counts = {}, {}
+        self._means.clear()
         self._z_cache.clear()

@@ -63,3 +63,25 @@ def soft_update_(target: nn.Module, source: nn.Module, tau: float) -> None:
 def hard_update_(target: nn.Module, source: nn.Module) -> None:
     """Copy the parameters of ``source`` into ``target``."""
     target.load_state_dict(source.state_dict())
+
+
+class RunningMeans:
+    """Per-key running means of training diagnostics between two log points."""
+
+    def __init__(self) -> None:
+        self.sums: dict[str, float] = {}
+        self.counts: dict[str, int] = {}
+
+    def add(self, diag: dict[str, float]) -> None:
+        for key, value in diag.items():
+            self.sums[key] = self.sums.get(key, 0.0) + value
+            self.counts[key] = self.counts.get(key, 0) + 1
+
+    def pop(self) -> dict[str, float]:
+        """The means since the last ``pop`` (or ``clear``); starts a new window."""
+        out = {k: v / self.counts[k] for k, v in self.sums.items()}
+        self.clear()
+        return out
+
+    def clear(self) -> None:
+        self.sums, self.counts = {}, {}
