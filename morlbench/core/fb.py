@@ -437,6 +437,12 @@ def infer_z_per_pref(
     inverse = torch.as_tensor(inverse_np.reshape(-1), device=x.device)
     w_u = torch.zeros(prefs.shape[0], uniq.shape[0], dtype=weights.dtype, device=weights.device)
     w_u.index_add_(1, inverse, weights)
+    # Inputs whose summed weight is zero for every preference contribute nothing: skipping them is
+    # exact and halves the cost on Fruit Tree, whose rewards are zero except on entering a leaf.
+    live = (w_u != 0).any(dim=0)
+    live[0] |= not bool(live.any())  # all weights zero: one input keeps the shapes; z = 0 as before
+    if not bool(live.all()):
+        uniq, w_u = uniq[live], w_u[:, live]
     chunk = max(1, max_rows // max(1, uniq.shape[0]))
     out = []
     for start in range(0, prefs.shape[0], chunk):

@@ -130,6 +130,26 @@ def test_pg_explore_per_row_pairs_each_reward_with_its_own_state():
         torch.testing.assert_close(z[m], 2.0 * manual / manual.norm(), rtol=1e-5, atol=1e-6)
 
 
+def test_pg_explore_per_row_skips_zero_reward_inputs_exactly():
+    """Inputs whose rewards are all zero (Fruit Tree's inner nodes) are skipped; z is unchanged."""
+    torch.manual_seed(0)
+    backward = fb.BackwardMap((2, 2), 4, 8, arch="discrete")
+    x = t([[0, 1], [2, 3], [0, 1], [4, 4], [5, 5]])
+    r = t([[0, 0], [3, 1], [0, 0], [0, 0], [1, 2]])  # [0, 1] and [4, 4] carry no reward
+    lam = t([[0.5, 0.5], [0.9, 0.1]])
+    z = fb.infer_z_per_pref(backward, x, r, lam, fb.Scalarization(), pref_input=True)
+    calls = []
+    counting = lambda xs, ps: calls.append(xs.shape[-2]) or backward(xs, ps)  # noqa: E731
+    fb.infer_z_per_pref(counting, x, r, lam, fb.Scalarization(), pref_input=True)
+    assert calls == [2]  # only [2, 3] and [5, 5] are evaluated
+    for m in range(2):
+        b = backward(x, lam[m].expand(5, 2))
+        manual = ((r @ lam[m])[:, None] * b).mean(0)
+        torch.testing.assert_close(z[m], 2.0 * manual / manual.norm(), rtol=1e-5, atol=1e-6)
+    zero = fb.infer_z_per_pref(backward, x, torch.zeros_like(r), lam, fb.Scalarization(), pref_input=True)
+    assert torch.count_nonzero(zero) == 0  # no reward anywhere: z = 0, as normalising a zero mean gives
+
+
 def test_cosine_weights_hand_computed_and_sampling():
     stored = np.array([[1.0, 0.0], [0.0, 1.0], [0.6, 0.8]])
     p = fb.cosine_weights(stored, np.array([1.0, 0.0]))
