@@ -43,7 +43,6 @@ Deviations from controllable_agent, with reasons:
 
 from __future__ import annotations
 
-import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any, ClassVar, Literal
@@ -58,6 +57,7 @@ from morlbench.core.fb import (
     DiscreteForwardMap,
     ForwardMap,
     Scalarization,
+    TestTimeZ,
     actor_loss,
     adam,
     boltzmann_target,
@@ -70,7 +70,6 @@ from morlbench.core.fb import (
     pseudo_reward,
     q_loss,
     sphere_gaussian_z,
-    to_sphere,
     twin_min,
 )
 from morlbench.core.nets import RunningMeans, soft_update_
@@ -193,8 +192,7 @@ class FB:
         self.obs: np.ndarray | None = None
         self.z: torch.Tensor | None = None
         self._means = RunningMeans()
-        self._eval_seed = 0
-        self._z_cache: dict[bytes, torch.Tensor] = {}
+        self._test_z = TestTimeZ(seeds, cfg.z_dim, self.device)
 
     # ------------------------------------------------------------------------- acting
     @torch.no_grad()
@@ -215,7 +213,7 @@ class FB:
 
     def train(self, until_env_step: int) -> Iterator[dict[str, float]]:
         cfg = self.cfg
-        self._z_cache.clear()
+        self._test_z.clear()
         while self.steps < until_env_step:
             if self.obs is None:
                 self.obs, _ = self.env.reset(seed=int(self.reset_rng.integers(2**31)))
@@ -312,29 +310,20 @@ class FB:
     # ------------------------------------------------------------------------- evaluation
     def begin_evaluation(self, seed: int) -> None:
         """Reseed test-time z inference and drop cached z (called by the harness per evaluation)."""
-        self._eval_seed = int(seed)
-        self._z_cache.clear()
+        self._test_z.begin(seed)
 
-    def _eval_z(self, pref: np.ndarray) -> torch.Tensor:
-        key = pref.tobytes()
-        if key not in self._z_cache:
-            rng = self.seeds.numpy("eval-z", self._eval_seed, zlib.crc32(key))
-            if len(self.memory) == 0:
-                z = to_sphere(torch.as_tensor(rng.standard_normal(self.cfg.z_dim), dtype=torch.float32))
-            else:
-                t = self.memory.get(rng.integers(0, len(self.memory), size=self.cfg.inference_size))
-                t = t.to_torch(self.device)
-                p = torch.as_tensor(pref[None], device=self.device)
-                z = infer_z_per_pref(self.backward_net, t.next_obs.reshape(len(t.next_obs), -1), t.reward, p,
-                                     Scalarization(), pref_input=False)[0]
-            self._z_cache[key] = z.to(self.device)
-        return self._z_cache[key]
+    def _eval_z(self, rng: np.random.Generator, pref: np.ndarray) -> torch.Tensor | None:
+        if len(self.memory) == 0:
+            return None
+        t = self.memory.get(rng.integers(0, len(self.memory), size=self.cfg.inference_size)).to_torch(self.device)
+        p = torch.as_tensor(pref[None], device=self.device)
+        return infer_z_per_pref(self.backward_net, t.next_obs.reshape(len(t.next_obs), -1), t.reward, p,
+                                Scalarization(), pref_input=False)[0]
 
     @torch.no_grad()
     def act(self, obs: np.ndarray, prefs: np.ndarray) -> np.ndarray:
         obs_t = torch.as_tensor(np.ascontiguousarray(obs, dtype=np.float32).reshape(len(obs), -1), device=self.device)
-        uniq, inverse = np.unique(np.asarray(prefs, dtype=np.float32), axis=0, return_inverse=True)
-        z = torch.stack([self._eval_z(p) for p in uniq])[torch.as_tensor(inverse.reshape(-1), device=self.device)]
+        z = self._test_z.rows(prefs, self._eval_z)
         if self.discrete:
             return greedy_q(self.forward_net(obs_t, z), z).argmax(-1).cpu().numpy()
         assert self.actor is not None
@@ -375,4 +364,4 @@ class FB:
         for key, value in state["gens"].items():
             getattr(self, key).set_state(value)
         self._means.clear()
-        self._z_cache.clear()
+        self._test_z.clear()

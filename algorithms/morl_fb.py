@@ -60,7 +60,6 @@ Deviations from the official code, with reasons:
 
 from __future__ import annotations
 
-import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any, ClassVar, Literal
@@ -76,6 +75,7 @@ from morlbench.core.fb import (
     DiscreteForwardMap,
     ForwardMap,
     Scalarization,
+    TestTimeZ,
     actor_loss,
     adam,
     boltzmann_target,
@@ -89,7 +89,6 @@ from morlbench.core.fb import (
     pseudo_reward,
     q_loss,
     sphere_gaussian_z,
-    to_sphere,
     twin_min,
 )
 from morlbench.core.nets import RunningMeans, soft_update_
@@ -261,8 +260,7 @@ class MORLFB:
         self.pref: np.ndarray | None = None
         self.z: torch.Tensor | None = None
         self._means = RunningMeans()
-        self._eval_seed = 0
-        self._z_cache: dict[bytes, torch.Tensor] = {}
+        self._test_z = TestTimeZ(seeds, cfg.z_dim, self.device)
 
     # ------------------------------------------------------------------------- sampling helpers
     def _train_prefs(self, n: int) -> np.ndarray:
@@ -340,7 +338,7 @@ class MORLFB:
     # ------------------------------------------------------------------------- training
     def train(self, until_env_step: int) -> Iterator[dict[str, float]]:
         cfg = self.cfg
-        self._z_cache.clear()
+        self._test_z.clear()
         while self.steps < until_env_step:
             if self.obs is None:
                 self._begin_episode()
@@ -457,29 +455,21 @@ class MORLFB:
     # ------------------------------------------------------------------------- evaluation
     def begin_evaluation(self, seed: int) -> None:
         """Reseed test-time z inference and drop cached z (called by the harness per evaluation)."""
-        self._eval_seed = int(seed)
-        self._z_cache.clear()
+        self._test_z.begin(seed)
 
-    def _eval_z(self, pref: np.ndarray) -> torch.Tensor:
-        key = pref.tobytes()
-        if key not in self._z_cache:
-            rng = self.seeds.numpy("eval-z", self._eval_seed, zlib.crc32(key))
-            buf = self._inference_buffer
-            if len(buf) == 0:
-                z = to_sphere(torch.as_tensor(rng.standard_normal(self.cfg.z_dim), dtype=torch.float32))
-            else:
-                n = self.cfg.inference_size
-                idx = (cosine_weighted_indices(rng, buf.pref[: len(buf)], pref, n) if self.cfg.eval_cosine_weighting
-                       else rng.integers(0, len(buf), size=n))
-                z = self._infer(pref[None], idx)[0]
-            self._z_cache[key] = z.to(self.device)
-        return self._z_cache[key]
+    def _eval_z(self, rng: np.random.Generator, pref: np.ndarray) -> torch.Tensor | None:
+        buf = self._inference_buffer
+        if len(buf) == 0:
+            return None
+        n = self.cfg.inference_size
+        idx = (cosine_weighted_indices(rng, buf.pref[: len(buf)], pref, n) if self.cfg.eval_cosine_weighting
+               else rng.integers(0, len(buf), size=n))
+        return self._infer(pref[None], idx)[0]
 
     @torch.no_grad()
     def act(self, obs: np.ndarray, prefs: np.ndarray) -> np.ndarray:
         obs_t = torch.as_tensor(np.ascontiguousarray(obs, dtype=np.float32).reshape(len(obs), -1), device=self.device)
-        uniq, inverse = np.unique(np.asarray(prefs, dtype=np.float32), axis=0, return_inverse=True)
-        z = torch.stack([self._eval_z(p) for p in uniq])[torch.as_tensor(inverse.reshape(-1), device=self.device)]
+        z = self._test_z.rows(prefs, self._eval_z)
         if self.discrete:
             return greedy_q(self.forward_net(obs_t, z), z).argmax(-1).cpu().numpy()
         assert self.actor is not None
@@ -526,4 +516,4 @@ class MORLFB:
         for key, value in state["gens"].items():
             getattr(self, key).set_state(value)
         self._means.clear()
-        self._z_cache.clear()
+        self._test_z.clear()

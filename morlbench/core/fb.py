@@ -21,6 +21,7 @@ import contextlib
 import copy
 import itertools
 import math
+import zlib
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Literal
@@ -31,6 +32,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from morlbench.core.nets import orthogonal_init_
+from morlbench.core.seeding import SeedBundle
 
 # ----------------------------------------------------------------------------- network blocks
 
@@ -505,3 +507,44 @@ __all__ = [
     "to_sphere",
     "twin_min",
 ]
+
+
+class TestTimeZ:
+    """Test-time z per preference for one evaluation, cached by the λ's bytes.
+
+    Each λ's inference draws from its own stream ``("eval-z", evaluation seed, crc32(λ))``, so z_λ
+    depends on (run seed, evaluation seed, λ) and not on the order the λs arrive in. ``infer(rng,
+    λ)`` returns z (``(d_z,)``) or ``None`` when there is nothing to infer from (empty buffer), in
+    which case z is a sphere Gaussian from the same stream. The cache must be dropped whenever the
+    networks change (``clear``) and at every evaluation (``begin``).
+    """
+
+    def __init__(self, seeds: SeedBundle, z_dim: int, device: torch.device) -> None:
+        self.seeds, self.z_dim, self.device = seeds, z_dim, device
+        self.eval_seed = 0
+        self._cache: dict[bytes, torch.Tensor] = {}
+
+    def begin(self, seed: int) -> None:
+        self.eval_seed = int(seed)
+        self._cache.clear()
+
+    def clear(self) -> None:
+        self._cache.clear()
+
+    def rows(self, prefs: np.ndarray,
+             infer: Callable[[np.random.Generator, np.ndarray], torch.Tensor | None]) -> torch.Tensor:
+        """z for every row of ``prefs`` (``(n, d)`` -> ``(n, d_z)``), one inference per distinct λ."""
+        uniq, inverse = np.unique(np.asarray(prefs, dtype=np.float32), axis=0, return_inverse=True)
+        z = torch.stack([self._one(p, infer) for p in uniq])
+        return z[torch.as_tensor(inverse.reshape(-1), device=self.device)]
+
+    def _one(self, pref: np.ndarray,
+             infer: Callable[[np.random.Generator, np.ndarray], torch.Tensor | None]) -> torch.Tensor:
+        key = pref.tobytes()
+        if key not in self._cache:
+            rng = self.seeds.numpy("eval-z", self.eval_seed, zlib.crc32(key))
+            z = infer(rng, pref)
+            if z is None:
+                z = to_sphere(torch.as_tensor(rng.standard_normal(self.z_dim), dtype=torch.float32))
+            self._cache[key] = z.to(self.device)
+        return self._cache[key]
