@@ -54,6 +54,11 @@ Deviations from the official code, with reasons:
 - The ``cpu`` preset (``morl_fb.toml``) shrinks widths, batch and update frequency to fit a CPU and
   sets ``q_loss_coef`` = paper batch / cpu batch: the Q loss is summed over the batch, the measure
   loss averaged, so this keeps the paper's balance between the two at the smaller batch.
+- ``pg_explore_bf16`` (off unless a preset or ``--set`` turns it on): the training-time PG-Explore
+  runs B under bfloat16 autocast, which CPUs with AMX / AVX512-BF16 execute ~2× faster. On a DST
+  checkpoint the z it gives differs from float32 by 1% (median relative norm), against 12.5% between
+  two float32 inference samples of the same λ, so it changes z far less than the sampling the method
+  already does. Gradient steps and test-time inference stay float32.
 - Evaluation, checkpoints and logging belong to the harness (STYLE principle 2); the official
   training-time evaluations on fixed preference grids are not part of the algorithm.
 """
@@ -169,6 +174,10 @@ class Config:
     relabels: int = 3
     """Discrete: extra copies of each transition with fresh training λ (her)."""
 
+    pg_explore_bf16: bool = False
+    """Training-time PG-Explore evaluates B under bfloat16 autocast (the weighted sum and the
+    normalisation stay float32); test-time inference and every gradient step stay float32."""
+
     eval_cosine_weighting: bool = True
     """Test-time inference sample drawn ∝ exp(cos(λ_stored, λ)) (official test.py); false = uniform."""
     log_every: int = 500
@@ -280,19 +289,24 @@ class MORLFB:
         a = F.one_hot(t.action, self.info.action_dim).float() if self.discrete else t.action
         return torch.cat([t.obs.reshape(len(t.obs), -1), a], dim=-1)
 
-    def _infer(self, prefs: np.ndarray, idx: np.ndarray) -> torch.Tensor:
+    def _infer(self, prefs: np.ndarray, idx: np.ndarray, *, bf16: bool = False) -> torch.Tensor:
         """z per row of ``prefs`` from the inference-buffer transitions at ``idx`` (online B)."""
         t = self._inference_buffer.get(idx).to_torch(self.device)
         p = torch.as_tensor(prefs, dtype=torch.float32, device=self.device)
-        return infer_z_per_pref(self.backward_net, self._b_input(t), t.reward, p, self.scal,
-                                pref_input=self.discrete)
+        backward: Any = self.backward_net
+        if bf16:
+            def backward(*args: torch.Tensor) -> torch.Tensor:
+                with torch.autocast(self.device.type, dtype=torch.bfloat16):
+                    return self.backward_net(*args).float()
+        return infer_z_per_pref(backward, self._b_input(t), t.reward, p, self.scal, pref_input=self.discrete)
 
     def _pg_explore(self, prefs: np.ndarray) -> torch.Tensor:
         """PG-Explore, one z per row of ``prefs`` (``(m, d)`` -> ``(m, d_z)``), uniform sample."""
         buf = self._inference_buffer
         if len(buf) == 0:
             return sphere_gaussian_z(len(prefs), self.cfg.z_dim, self.update_gen, self.device)
-        return self._infer(prefs, self.infer_rng.integers(0, len(buf), size=self.cfg.inference_size))
+        idx = self.infer_rng.integers(0, len(buf), size=self.cfg.inference_size)
+        return self._infer(prefs, idx, bf16=self.cfg.pg_explore_bf16)
 
     # ------------------------------------------------------------------------- acting
     def _begin_episode(self) -> None:

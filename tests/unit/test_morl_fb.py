@@ -64,6 +64,7 @@ SWITCHES = [
     {"reward_noise_std": 0.5},
     {"train_prefs": "constrained"},
     {"eval_cosine_weighting": False},
+    {"pg_explore_bf16": True},
 ]
 
 
@@ -154,6 +155,25 @@ def test_constrained_prefs_come_from_the_small_set(handle_factory):
     list(a.train(20))
     allowed = {(1.0, 0.0), (0.0, 1.0), (0.5, 0.5)}
     assert {tuple(p) for p in a.memory.pref[: len(a.memory)].tolist()} <= allowed
+
+
+@pytest.mark.parametrize("env", ["dst", "walker2d"])
+def test_bf16_pg_explore_is_close_to_float32_and_test_time_stays_float32(handle_factory, env):
+    a, handle = build(handle_factory, "morl-fb", env, {"pg_explore_bf16": True})
+    list(a.train(STEPS))
+    idx = np.random.default_rng(0).integers(0, len(a._inference_buffer), size=32)
+    prefs = np.random.default_rng(1).dirichlet(np.ones(handle.info.reward_dim), size=8).astype(np.float32)
+    with torch.no_grad():
+        z32, z16 = a._infer(prefs, idx), a._infer(prefs, idx, bf16=True)
+    assert z16.dtype == torch.float32 and not torch.equal(z16, z32)
+    rel = ((z16 - z32).norm(dim=1) / z32.norm(dim=1)).max().item()
+    assert rel < 0.05  # bf16 rounding, far below the sampling noise of one inference sample
+    fp32, _ = build(handle_factory, "morl-fb", env)
+    fp32.load_state_dict(a.state_dict())
+    obs, p = probe(handle)
+    a.begin_evaluation(2)
+    fp32.begin_evaluation(2)
+    np.testing.assert_array_equal(a.act(obs, p), fp32.act(obs, p))  # test-time inference is float32
 
 
 def test_config_validation():
