@@ -5,6 +5,7 @@ the stored final evaluations and prints UT, HV, EUM, CVaR per seed with mean ± 
 time per run and, where the paper reports the same cell, the paper's figure beside it.
 
     python benchmarks/learning.py --algo morl-fb --env dst --budget cpu --seeds 0 1 2 --jobs 2
+    python benchmarks/learning.py --algo morl-fb --env dst --budget 1000000 --preset cpu --seeds 1
 """
 
 from __future__ import annotations
@@ -37,6 +38,10 @@ PAPER = {
 def run_seed(args: argparse.Namespace, seed: int) -> tuple[int, float, str]:
     cmd = ["morlbench", "-q", "--results", args.results, "run", "--algo", args.algo, "--env", args.env,
            "--seed", str(seed), "--budget", args.budget]
+    if args.preset:
+        cmd += ["--preset", args.preset]
+    if args.eval_every is not None:
+        cmd += ["--eval-every", str(args.eval_every)]
     for item in args.set:
         cmd += ["--set", item]
     env = {**os.environ, "MORLBENCH_THREADS": str(args.threads), "OMP_NUM_THREADS": str(args.threads)}
@@ -52,7 +57,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--algo", required=True)
     ap.add_argument("--env", required=True)
-    ap.add_argument("--budget", default="cpu")
+    ap.add_argument("--budget", default="cpu", help="smoke | cpu | paper or a number of env steps")
+    ap.add_argument("--preset", default=None, help="config preset (default: the budget's name)")
+    ap.add_argument("--eval-every", type=int, default=None, help="env steps between curve evaluations")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     ap.add_argument("--set", action="append", default=[])
     ap.add_argument("--jobs", type=int, default=1)
