@@ -49,7 +49,7 @@ import torch
 
 from morlbench.core import weights
 from morlbench.core.buffers import ReplayBuffer
-from morlbench.core.nets import soft_update_
+from morlbench.core.nets import load_module_states, module_states, soft_update_
 from morlbench.core.protocol import EnvHandle
 from morlbench.core.sac import (
     TanhGaussianActor,
@@ -60,7 +60,7 @@ from morlbench.core.sac import (
     soft_target,
     twin_reduce,
 )
-from morlbench.core.seeding import SeedBundle
+from morlbench.core.seeding import SeedBundle, generator_states, restore_generators
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -265,28 +265,18 @@ class CAPQL:
         w = torch.as_tensor(np.asarray(prefs, dtype=np.float32), device=self.device)
         return self.actor.deterministic(o, w).cpu().numpy()
 
+    _RNGS = ("reset_rng", "explore_rng", "pref_rng", "act_gen", "update_gen")
+
+    def _modules(self) -> dict[str, Any]:
+        return {"actor": self.actor, "critic": self.critic, "critic_target": self.critic_target,
+                "actor_opt": self.actor_opt, "critic_opt": self.critic_opt}
+
     def state_dict(self) -> dict[str, Any]:
         """A snapshot (copies, not views) of everything training depends on."""
-        return copy.deepcopy(
-            {
-                "steps": self.steps,
-                "episodes": self.episodes,
-                "updates": self.updates,
-                "obs": self.obs,
-                "window": self._window,
-                "actor": self.actor.state_dict(),
-                "critic": self.critic.state_dict(),
-                "critic_target": self.critic_target.state_dict(),
-                "actor_opt": self.actor_opt.state_dict(),
-                "critic_opt": self.critic_opt.state_dict(),
-                "env": self.env.get_state(),
-                "reset_rng": self.reset_rng.bit_generator.state,
-                "explore_rng": self.explore_rng.bit_generator.state,
-                "pref_rng": self.pref_rng.bit_generator.state,
-                "act_gen": self.act_gen.get_state(),
-                "update_gen": self.update_gen.get_state(),
-            }
-        ) | {"buffer": self.buffer.state_dict()}
+        state = {"steps": self.steps, "episodes": self.episodes, "updates": self.updates, "obs": self.obs,
+                 "window": self._window, **module_states(self._modules()), "env": self.env.get_state(),
+                 **generator_states(self, self._RNGS)}
+        return copy.deepcopy(state) | {"buffer": self.buffer.state_dict()}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.steps = int(state["steps"])
@@ -294,15 +284,7 @@ class CAPQL:
         self.updates = int(state["updates"])
         self.obs = None if state["obs"] is None else np.asarray(state["obs"], dtype=np.float32)
         self._window = np.asarray(state["window"], dtype=np.float64).copy()
-        self.actor.load_state_dict(state["actor"])
-        self.critic.load_state_dict(state["critic"])
-        self.critic_target.load_state_dict(state["critic_target"])
-        self.actor_opt.load_state_dict(state["actor_opt"])
-        self.critic_opt.load_state_dict(state["critic_opt"])
+        load_module_states(self._modules(), state)
         self.buffer.load_state_dict(state["buffer"])
         self.env.set_state(state["env"])
-        self.reset_rng.bit_generator.state = state["reset_rng"]
-        self.explore_rng.bit_generator.state = state["explore_rng"]
-        self.pref_rng.bit_generator.state = state["pref_rng"]
-        self.act_gen.set_state(state["act_gen"].cpu())
-        self.update_gen.set_state(state["update_gen"].cpu())
+        restore_generators(self, {k: state[k] for k in self._RNGS})

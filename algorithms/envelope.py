@@ -60,10 +60,10 @@ from morlbench.core.dqn import (
     linear_schedule,
     td_target,
 )
-from morlbench.core.nets import hard_update_
+from morlbench.core.nets import hard_update_, load_module_states, module_states
 from morlbench.core.per import PrioritizedReplayBuffer, offset_priority
 from morlbench.core.protocol import EnvHandle
-from morlbench.core.seeding import SeedBundle
+from morlbench.core.seeding import SeedBundle, generator_states, restore_generators
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -308,25 +308,17 @@ class Envelope:
         w = torch.as_tensor(np.asarray(prefs, dtype=np.float32), device=self.device)
         return greedy_actions(self.q(o, w), w).cpu().numpy()
 
+    _RNGS = ("reset_rng", "explore_rng", "pref_rng")
+
+    def _modules(self) -> dict[str, Any]:
+        return {"q": self.q, "q_target": self.q_target, "opt": self.opt}
+
     def state_dict(self) -> dict[str, Any]:
         """A snapshot (copies, not views) of everything training depends on."""
-        return copy.deepcopy(
-            {
-                "steps": self.steps,
-                "episodes": self.episodes,
-                "updates": self.updates,
-                "obs": self.obs,
-                "pref": self.pref,
-                "window": self._window,
-                "q": self.q.state_dict(),
-                "q_target": self.q_target.state_dict(),
-                "opt": self.opt.state_dict(),
-                "env": self.env.get_state(),
-                "reset_rng": self.reset_rng.bit_generator.state,
-                "explore_rng": self.explore_rng.bit_generator.state,
-                "pref_rng": self.pref_rng.bit_generator.state,
-            }
-        ) | {"buffer": self.buffer.state_dict()}
+        state = {"steps": self.steps, "episodes": self.episodes, "updates": self.updates, "obs": self.obs,
+                 "pref": self.pref, "window": self._window, **module_states(self._modules()),
+                 "env": self.env.get_state(), **generator_states(self, self._RNGS)}
+        return copy.deepcopy(state) | {"buffer": self.buffer.state_dict()}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.steps = int(state["steps"])
@@ -335,11 +327,7 @@ class Envelope:
         self.obs = None if state["obs"] is None else np.asarray(state["obs"], dtype=np.float32)
         self.pref = None if state["pref"] is None else np.asarray(state["pref"], dtype=np.float32)
         self._window = np.asarray(state["window"], dtype=np.float64).copy()
-        self.q.load_state_dict(state["q"])
-        self.q_target.load_state_dict(state["q_target"])
-        self.opt.load_state_dict(state["opt"])
+        load_module_states(self._modules(), state)
         self.buffer.load_state_dict(state["buffer"])
         self.env.set_state(state["env"])
-        self.reset_rng.bit_generator.state = state["reset_rng"]
-        self.explore_rng.bit_generator.state = state["explore_rng"]
-        self.pref_rng.bit_generator.state = state["pref_rng"]
+        restore_generators(self, {k: state[k] for k in self._RNGS})

@@ -96,9 +96,9 @@ from morlbench.core.fb import (
     sphere_gaussian_z,
     twin_min,
 )
-from morlbench.core.nets import RunningMeans, soft_update_
+from morlbench.core.nets import RunningMeans, load_module_states, module_states, soft_update_
 from morlbench.core.protocol import EnvHandle
-from morlbench.core.seeding import SeedBundle
+from morlbench.core.seeding import SeedBundle, generator_states, restore_generators
 from morlbench.core.weights import constrained_set, dirichlet, sample_from_set
 
 
@@ -506,12 +506,11 @@ class MORLFB:
             "pref": self.pref,
             "z": None if self.z is None else self.z.cpu(),
             "env": self.env.get_state(),
-            "nets": {k: m.state_dict() for k, m in self._modules().items()},
+            "nets": module_states(self._modules()),
             "memory": self.memory.state_dict(),
             "z_memory": None if self.z_memory is None else self.z_memory.state_dict(),
-            "rngs": {k: getattr(self, k).bit_generator.state
-                     for k in ("reset_rng", "act_rng", "pref_rng", "infer_rng", "noise_rng")},
-            "gens": {k: getattr(self, k).get_state() for k in ("act_gen", "update_gen")},
+            "rngs": generator_states(self, ("reset_rng", "act_rng", "pref_rng", "infer_rng", "noise_rng")),
+            "gens": generator_states(self, ("act_gen", "update_gen")),
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -520,14 +519,11 @@ class MORLFB:
         self.pref = state["pref"]
         self.z = None if state["z"] is None else state["z"].to(self.device)
         self.env.set_state(state["env"])
-        for key, module in self._modules().items():
-            module.load_state_dict(state["nets"][key])
+        load_module_states(self._modules(), state["nets"])
         self.memory.load_state_dict(state["memory"])
         if self.z_memory is not None:
             self.z_memory.load_state_dict(state["z_memory"])
-        for key, value in state["rngs"].items():
-            getattr(self, key).bit_generator.state = value
-        for key, value in state["gens"].items():
-            getattr(self, key).set_state(value)
+        restore_generators(self, state["rngs"])
+        restore_generators(self, state["gens"])
         self._means.clear()
         self._test_z.clear()

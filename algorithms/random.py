@@ -15,7 +15,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from morlbench.core.protocol import EnvHandle
-from morlbench.core.seeding import SeedBundle
+from morlbench.core.seeding import SeedBundle, generator_states, restore_generators
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -80,8 +80,7 @@ class RandomPolicy:
             "episodes": self.episodes,
             "obs": self.obs,
             "env": self.env.get_state(),
-            "reset_rng": self.reset_rng.bit_generator.state,
-            "act_rng": self.act_rng.bit_generator.state,
+            **generator_states(self, ("reset_rng", "act_rng")),
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -89,5 +88,4 @@ class RandomPolicy:
         self.episodes = int(state["episodes"])
         self.obs = state["obs"]
         self.env.set_state(state["env"])
-        self.reset_rng.bit_generator.state = state["reset_rng"]
-        self.act_rng.bit_generator.state = state["act_rng"]
+        restore_generators(self, {k: state[k] for k in ("reset_rng", "act_rng")})

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
 
 import torch
 from torch import nn
@@ -63,6 +64,17 @@ def soft_update_(target: nn.Module, source: nn.Module, tau: float) -> None:
 def hard_update_(target: nn.Module, source: nn.Module) -> None:
     """Copy the parameters of ``source`` into ``target``."""
     target.load_state_dict(source.state_dict())
+
+
+def module_states(modules: Mapping[str, Any]) -> dict[str, Any]:
+    """``state_dict()`` of each named module or optimiser, for a checkpoint."""
+    return {name: m.state_dict() for name, m in modules.items()}
+
+
+def load_module_states(modules: Mapping[str, Any], states: Mapping[str, Any]) -> None:
+    """Load :func:`module_states` output back, by name (every module in ``modules`` must be present)."""
+    for name, m in modules.items():
+        m.load_state_dict(states[name])
 
 
 class RunningMeans:

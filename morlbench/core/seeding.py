@@ -8,7 +8,9 @@ A stream is identified by a name, so adding a stream never shifts the others.
 from __future__ import annotations
 
 import zlib
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import torch
@@ -59,11 +61,23 @@ class SeedBundle:
         return SeedBundle(self.int(name, bits=62))
 
 
-def generator_state(gen: np.random.Generator) -> dict:
-    """Serialisable state of a numpy generator (plain dicts and ints)."""
-    return gen.bit_generator.state
+def generator_states(owner: object, names: Sequence[str]) -> dict[str, Any]:
+    """The states of ``owner``'s generators named ``names`` (numpy or torch), for a checkpoint.
+
+    numpy states are plain dicts of ints; torch states are CPU byte tensors.
+    """
+    out: dict[str, Any] = {}
+    for name in names:
+        gen = getattr(owner, name)
+        out[name] = gen.bit_generator.state if isinstance(gen, np.random.Generator) else gen.get_state()
+    return out
 
 
-def set_generator_state(gen: np.random.Generator, state: dict) -> None:
-    """Restore a state produced by :func:`generator_state`."""
-    gen.bit_generator.state = state
+def restore_generators(owner: object, states: Mapping[str, Any]) -> None:
+    """Put back states produced by :func:`generator_states` (one per generator attribute name)."""
+    for name, state in states.items():
+        gen = getattr(owner, name)
+        if isinstance(gen, np.random.Generator):
+            gen.bit_generator.state = state
+        else:
+            gen.set_state(state.cpu())

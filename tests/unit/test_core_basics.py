@@ -8,7 +8,8 @@ import torch
 
 from morlbench.core import weights
 from morlbench.core.buffers import ReplayBuffer
-from morlbench.core.seeding import SeedBundle
+from morlbench.core.nets import load_module_states, module_states
+from morlbench.core.seeding import SeedBundle, generator_states, restore_generators
 
 
 def test_streams_are_named_and_independent():
@@ -20,6 +21,37 @@ def test_streams_are_named_and_independent():
     g1, g2 = s.torch("t"), SeedBundle(3).torch("t")
     assert torch.equal(torch.rand(3, generator=g1), torch.rand(3, generator=g2))
     assert 0 <= s.int("x") < 2**63
+
+def test_generator_and_module_states_round_trip():
+    """Checkpoint helpers: numpy and torch generators resume their streams; modules reload by name."""
+
+    class Owner:
+        def __init__(self, seed: int) -> None:
+            bundle = SeedBundle(seed)
+            self.np_rng = bundle.numpy("a")
+            self.torch_gen = bundle.torch("b")
+
+    src, dst = Owner(1), Owner(2)
+    src.np_rng.random(3)
+    torch.rand(3, generator=src.torch_gen)
+    saved = generator_states(src, ("np_rng", "torch_gen"))
+    expected = (src.np_rng.random(4), torch.rand(4, generator=src.torch_gen))
+    restore_generators(dst, saved)
+    assert np.array_equal(dst.np_rng.random(4), expected[0])
+    assert torch.equal(torch.rand(4, generator=dst.torch_gen), expected[1])
+
+    torch.manual_seed(0)
+    a, b = torch.nn.Linear(3, 2), torch.nn.Linear(3, 2)
+    opt_a = torch.optim.Adam(a.parameters())
+    a(torch.ones(1, 3)).sum().backward()
+    opt_a.step()
+    opt_b = torch.optim.Adam(b.parameters())
+    load_module_states({"net": b, "opt": opt_b}, module_states({"net": a, "opt": opt_a}))
+    assert torch.equal(a.weight, b.weight) and torch.equal(a.bias, b.bias)
+    assert opt_b.state_dict()["state"][0]["step"] == opt_a.state_dict()["state"][0]["step"]
+    with pytest.raises(KeyError):
+        load_module_states({"net": b, "missing": opt_b}, {"net": a.state_dict()})
+
 
 
 @pytest.mark.parametrize("sampler", [weights.dirichlet, weights.abs_normal, weights.uniform_normalised, weights.cone])
