@@ -33,10 +33,14 @@ Deviations from the official code, with reasons:
 - Bugs of morl-fb.md §9 not reproduced: every random stream derives from the run seed (#1);
   targets are copies of the online nets at init (#6); the discrete per-row z pairs every reward
   with its own transition's B (#11; ``core.fb.infer_z_per_pref``); discrete episodes reset with
-  seeds from the run's env-reset stream, not one constant seed (#12).
+  seeds from the run's env-reset stream, not one constant seed (#12). Measured at the cpu preset,
+  200k steps: the misaligned z trains worse (DST seed 1 UT 2.03 vs 2.77, Fruit Tree seed 0 4.18 vs
+  4.29).
 - Discrete measure loss: the off-diagonal target is masked by (1 − done), as in the continuous
   code; the discrete code omits the mask and so bootstraps the successor measure through terminal
-  states, whose F no transition ever trains.
+  states, whose F no transition ever trains. Measured (DST seed 0, cpu preset, 200k steps): UT 5.24
+  with the mask, 3.28 without; with both official choices (no mask, misaligned z) DST seeds 0 / 2 / 3
+  reach −3.52 / −4.24 / 3.49 against 5.24 / 5.77 / 4.10.
 - F and B share one Adam. Adam is per-parameter, so this is the same update as the continuous
   code's two Adams with one learning rate (and what the discrete code does).
 - Actor bounds: μ = centre + half-range·tanh(·) per action dimension (= high·tanh(·) for the
