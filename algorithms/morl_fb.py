@@ -34,8 +34,8 @@ Deviations from the official code, with reasons:
   targets are copies of the online nets at init (#6); the discrete per-row z pairs every reward
   with its own transition's B (#11; ``core.fb.infer_z_per_pref``); discrete episodes reset with
   seeds from the run's env-reset stream, not one constant seed (#12). Measured at the cpu preset,
-  200k steps: the misaligned z trains worse (DST seed 1 UT 2.03 vs 2.77, Fruit Tree seed 0 4.18 vs
-  4.29).
+  200k steps, one seed each: the misaligned z trains worse (DST seed 1 UT 2.03 vs 2.77, Fruit
+  Tree seed 0 4.18 vs 4.29).
 - Discrete measure loss: the off-diagonal target is masked by (1 − done), as in the continuous
   code; the discrete code omits the mask and so bootstraps the successor measure through terminal
   states, whose F no transition ever trains. Measured (DST seed 0, cpu preset, 200k steps): UT 5.24
