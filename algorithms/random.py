@@ -74,13 +74,15 @@ class RandomPolicy:
     def act(self, obs: np.ndarray, prefs: np.ndarray) -> np.ndarray:
         return self._random_actions(self.eval_rng, len(obs))
 
+    _RNGS = ("reset_rng", "act_rng")
+
     def state_dict(self) -> dict[str, Any]:
         return {
             "steps": self.steps,
             "episodes": self.episodes,
             "obs": self.obs,
             "env": self.env.get_state(),
-            **generator_states(self, ("reset_rng", "act_rng")),
+            **generator_states(self, self._RNGS),
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -88,4 +90,4 @@ class RandomPolicy:
         self.episodes = int(state["episodes"])
         self.obs = state["obs"]
         self.env.set_state(state["env"])
-        restore_generators(self, {k: state[k] for k in ("reset_rng", "act_rng")})
+        restore_generators(self, {k: state[k] for k in self._RNGS})
