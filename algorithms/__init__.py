@@ -1,1 +1,1 @@
-"""Algorithms, one module each, importing only ``morlbench.core`` (DESIGN §1)."""
+"""Algorithms, one module each, importing only ``morlbench.core`` (``tests/test_architecture.py`` checks it)."""

@@ -1,7 +1,8 @@
 """``capql``: Concave-Augmented Pareto Q-Learning (Lu, Herman & Yu, ICLR 2023).
 
 A preference-conditioned SAC with vector critics where the **fixed** entropy temperature α is
-the concave augmentation strength (reference/baselines.md §3.3):
+the concave augmentation strength, as implemented in morl-baselines
+(``morl_baselines/multi_policy/capql/capql.py``, the implementation the MORL-FB paper ran):
 
 - target  y = r + γ(1 − terminated)·[min_k Q̄_k(s', a', w) − α·log π(a' | s', w)], a' ~ π(·|s', w),
   the minimum taken **per objective** over the two target critics and the entropy term
@@ -23,9 +24,12 @@ Deviations from the reference, and why:
 
 - ``learning_starts = 1000`` uniform-random steps, morl-baselines' value (the implementation the
   paper ran); the original CAPQL code uses 10000 (``--set learning_starts=10000``).
-- Behaviour actions are **sampled** from π (``explore = "sample"``), as in SAC and the original
-  CAPQL code. The morl-baselines version read (``capql.py`` at 2094d2c) acts with the
-  deterministic tanh(mean) during training; ``explore = "mean"`` reproduces that.
+- Training actions after warm-up. The MORL-FB paper ran morl-baselines, whose CAPQL (``capql.py``
+  at 2094d2c) acts during training with the deterministic tanh(mean) of π, not a sample; its
+  exploration comes only from the per-step preference and the warm-up. The ``paper`` preset
+  reproduces those runs: ``explore = "mean"``. The original CAPQL code (github.com/haoyelu/CAPQL)
+  and SAC **sample** a ~ π; that is the ``Config`` default and the ``smoke`` / ``cpu`` presets'
+  value, and ``--set explore=sample`` gives it under the ``paper`` preset.
 - log π uses the stable form of the tanh correction (``core/sac.py::squashed_log_prob``) instead
   of log(scale·(1 − tanh²u) + 1e-6) with a ±1e3 clamp; identical away from saturation.
 - The cone sampler clips negative components to 0 before the L1 normalisation; that can only
@@ -109,8 +113,8 @@ class Config:
     """Gradient updates per round."""
 
     explore: Literal["sample", "mean"] = "sample"
-    """Behaviour action after learning_starts: "sample" a ~ π (SAC, original CAPQL) or "mean"
-    tanh(mean) (what the morl-baselines version read does)."""
+    """Training action after learning_starts: "sample" a ~ π (SAC, the original CAPQL code) or "mean"
+    the deterministic tanh(mean) (morl-baselines, which the paper ran: the paper preset's value)."""
 
     log_every: int = 500
     """Env steps between two yielded diagnostics (safe points)."""
@@ -233,6 +237,11 @@ class CAPQL:
         self._window[:] = 0.0
         return out
 
+    @property
+    def warmup_steps(self) -> int:
+        """Uniform-random env steps before the first update (the harness labels them warm-up)."""
+        return int(self.cfg.learning_starts)
+
     def train(self, until_env_step: int) -> Iterator[dict[str, float]]:
         cfg = self.cfg
         while self.steps < until_env_step:
@@ -256,6 +265,8 @@ class CAPQL:
                     )
             if self.steps % cfg.log_every == 0 or self.steps == until_env_step:
                 yield self._diagnostics()
+            else:
+                yield {}  # a safe point: the harness may stop here within one update
 
     # -- protocol --------------------------------------------------------------------------
     @torch.no_grad()

@@ -1,7 +1,8 @@
 """``envelope``: Envelope Q-learning, EQL (Yang, Sun & Narasimhan, NeurIPS 2019).
 
 A preference-conditioned vector DQN whose bootstrap takes the **envelope** over actions and
-sampled preferences (reference/baselines.md §3.4). Per update:
+sampled preferences, as implemented in morl-baselines (``morl_baselines/multi_policy/envelope/
+envelope.py``, the implementation the MORL-FB paper ran). Per update:
 
 - draw N_w = 4 preferences W' ~ |N(0, I)|/L1 and repeat the minibatch once per w ∈ W' (row i
   of copy k is paired with w'_k; the same W' is also the envelope set);
@@ -19,14 +20,15 @@ uniform random actions for the first ``learning_starts`` steps. Evaluation is gr
 λᵀQ(s, ·, λ). Defaults are morl-baselines' (the implementation the paper ran; the paper lists
 no Envelope hyperparameters): MLP [obs ‖ w] → 4×256 → |A|·d, orthogonal init, buffer 1e6,
 batch 256, learning_starts 100, γ 0.99, one update per step. For DST and Fruit Tree the env
-specs' γ is 0.99 too; the MORL-FB paper's own discrete runs use γ 0.995 (morl-fb.md §6), which
+specs' γ is 0.99 too; the MORL-FB paper's own discrete runs use γ 0.995 (its official discrete code), which
 applies to MORL-FB, not to this baseline.
 
 Deviations from the reference, and why:
 
 - Homotopy is **on** in the ``cpu`` and ``paper`` presets (λ_h 0 → 1 over the budget): the
   paper's algorithm is EQL with the homotopy loss L_B; the class default ``None`` keeps
-  morl-baselines' default pure L_A (reference/baselines.md §3.4 pitfall 1).
+  morl-baselines' default: ``homotopy_decay_steps=None`` never moves λ_h from 0, so its default
+  trains on the pure L_A loss.
 - PER offset c: morl-baselines adds its ``min_priority`` attribute, which its buffer raises to
   the running maximum priority at every update (the same value new transitions get), so c
   grows and prioritisation flattens. ``per_offset = "running-max"`` (default) reproduces that;
@@ -280,6 +282,11 @@ class Envelope:
         self._window[:] = 0.0
         return out
 
+    @property
+    def warmup_steps(self) -> int:
+        """Random-action env steps before the first update (the harness labels them warm-up)."""
+        return int(self.cfg.learning_starts)
+
     def train(self, until_env_step: int) -> Iterator[dict[str, float]]:
         cfg = self.cfg
         while self.steps < until_env_step:
@@ -299,6 +306,8 @@ class Envelope:
                     self._learn()
             if self.steps % cfg.log_every == 0 or self.steps == until_env_step:
                 yield self._diagnostics()
+            else:
+                yield {}  # a safe point: the harness may stop here within one update
 
     # -- protocol --------------------------------------------------------------------------
     @torch.no_grad()

@@ -1,7 +1,7 @@
 """``fb``: vanilla Forward-Backward (Touati, Rapin, Ollivier, "Does zero-shot RL exist?", ICLR 2023),
-run as the MORL-FB paper ran its FB baseline: the official ``controllable_agent`` agents
-``url_benchmark/agent/fb_ddpg.py`` (continuous) and ``discrete_fb.py`` (discrete) with their HEAD
-defaults (morl-fb.md §11; baselines.md §3.11).
+run as the MORL-FB paper ran its FB baseline: the official agents of
+github.com/facebookresearch/controllable_agent, ``url_benchmark/agent/fb_ddpg.py`` (continuous) and
+``discrete_fb.py`` (discrete), with their defaults at HEAD (commit 5a9950b).
 
 Reward-free training. Rollouts: z = √d_z·normalise(N(0, I)), drawn at every reset and every
 ``update_z_every`` env steps; actions from the actor with TruncatedNormal σ = ``expl_std``
@@ -13,16 +13,24 @@ target) plus ``ortho_coef``× the orthonormality loss and, when ``q_loss = "pseu
 pseudo-reward Q loss r̃ = B(s′)ᵀ(BᵀB/N)⁻¹z (mean-reduced, coefficient ``q_loss_coef``). Continuous
 actor side (DDPG-style): no target actor; the target action is the online actor's sample with
 σ = ``expl_std`` clipped at ``std_clip``; the actor maximises min_k F_k(s, a, z)ᵀz on a noisy sample
-(same σ and clip) every gradient step; F̄ and B̄ soft-update every gradient step. Discrete: Boltzmann
-target with temperature ``boltzmann_temp``, no actor.
+(same σ and clip) every gradient step; F̄ and B̄ soft-update every gradient step. Discrete: no actor;
+the target reads both F̄ heads at the greedy next action a′ = argmax_a min_k F̄_k(s′, a, z)ᵀz
+(``discrete_target = "greedy"``).
+
+Discrete target: ``discrete_fb.py`` writes ``boltzmann = True`` and ``temp = 100`` in its config
+class, but without type annotations, so in that dataclass subclass they are plain class attributes,
+not fields: every config instance keeps the inherited field ``boltzmann = False`` and the agent runs
+the greedy branch. The greedy target is therefore the default; ``--set discrete_target=boltzmann``
+gives the Boltzmann target the code appears to intend (F̄ averaged under softmax(min_k F̄_kᵀz / T),
+T = ``boltzmann_temp`` = 100).
 
 Test time (``act``): z_λ = √d_z·normalise(mean_i (λᵀr_i)·B(s′_i)) over ``inference_size``
 transitions drawn uniformly from the replay buffer, once per λ per evaluation, cached by the λ's
 bytes; the sample depends only on (run seed, evaluation seed, λ).
 
-``q_loss`` default: "none", as in ``fb_ddpg.py`` HEAD (5a9950b / b2d340b: ``q_loss=False``,
+``q_loss`` default: "none", as in ``fb_ddpg.py`` at HEAD (5a9950b and b2d340b: ``q_loss=False``,
 coefficient 0.01). The MORL-FB paper says its FB baseline ran the official code and states no FB
-hyperparameters; only the older 1dbc838 (z_dim 100, B width 256) enables the Q loss. Nothing points to
+hyperparameters; only the older commit 1dbc838 (z_dim 100, B width 256) enables the Q loss. Nothing points to
 the paper having changed the HEAD default, so the HEAD values are kept; ``--set q_loss=pseudo`` gives
 the 1dbc838 behaviour (with the HEAD widths).
 
@@ -126,8 +134,11 @@ class Config:
     """Continuous: clip of the target and actor-loss noise (stddev_clip)."""
     epsilon: float = 0.2
     """Discrete: ε of the ε-greedy behaviour (expl_eps)."""
+    discrete_target: Literal["greedy", "boltzmann"] = "greedy"
+    """Discrete: next action of the F̄ target, "greedy" a′ = argmax_a min_k F̄_k(s′, a, z)ᵀz (what
+    discrete_fb.py runs) or "boltzmann" (F̄ averaged under softmax(min_k F̄_kᵀz / boltzmann_temp))."""
     boltzmann_temp: float = 100.0
-    """Discrete: temperature of the Boltzmann policy in the target (temp)."""
+    """Discrete, discrete_target = "boltzmann": softmax temperature (discrete_fb.py's unused temp = 100)."""
     log_every: int = 500
     """Env steps between yielded diagnostics."""
 
@@ -211,6 +222,11 @@ class FB:
         action = self.actor.sample(self.actor(obs, self.z), self.cfg.expl_std, self.act_gen)
         return np.clip(action[0].cpu().numpy(), info.action_low, info.action_high)
 
+    @property
+    def warmup_steps(self) -> int:
+        """Env steps before the first update: ``start_steps``, and a batch in the buffer."""
+        return int(max(self.cfg.start_steps, self.cfg.batch_size))
+
     def train(self, until_env_step: int) -> Iterator[dict[str, float]]:
         cfg = self.cfg
         self._test_z.clear()
@@ -233,6 +249,8 @@ class FB:
                 self._means.add(self.update())
             if self.steps % cfg.log_every == 0 or self.steps == until_env_step:
                 yield self._diagnostics()
+            else:
+                yield {}  # a safe point: the harness may stop here within one update
 
     # ------------------------------------------------------------------------- learning
     def _batch_z(self, obs: torch.Tensor) -> torch.Tensor:
@@ -255,7 +273,7 @@ class FB:
         discount = cfg.gamma * (1.0 - batch.terminated)
         with torch.no_grad():
             if self.discrete:
-                target_f, next_q = boltzmann_target(self.forward_target(next_obs, z), z, cfg.boltzmann_temp)
+                target_f, next_q = self._discrete_target(self.forward_target(next_obs, z), z)
             else:
                 assert self.actor is not None
                 a_next = self.actor.sample(self.actor(next_obs, z), cfg.expl_std, self.update_gen, clip=cfg.std_clip)
@@ -284,6 +302,19 @@ class FB:
         soft_update_(self.backward_target, self.backward_net, cfg.tau)
         self.updates += 1
         return out
+
+    def _discrete_target(self, target_f: torch.Tensor, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(F̄_k at the next action (2, N, d_z), next Q (N,))`` from ``(2, N, d_z, |A|)`` target F.
+
+        Greedy (default): a′ = argmax_a min_k F̄_k(s′, a, z)ᵀz, both heads read at a′, next Q the
+        maximum of that twin minimum. Boltzmann: :func:`boltzmann_target` at ``boltzmann_temp``.
+        """
+        if self.cfg.discrete_target == "boltzmann":
+            return boltzmann_target(target_f, z, self.cfg.boltzmann_temp)
+        q = greedy_q(target_f, z)  # (N, |A|)
+        best, a_next = q.max(-1)
+        idx = a_next.view(1, -1, 1, 1).expand(2, -1, target_f.shape[2], 1)
+        return target_f.gather(3, idx).squeeze(3), best
 
     def _forward_sa(self, obs: torch.Tensor, batch: Transitions, z: torch.Tensor) -> torch.Tensor:
         if not self.discrete:

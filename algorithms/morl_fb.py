@@ -1,8 +1,8 @@
 """``morl-fb``: Forward-Backward MORL (Chen, Hung, Wu, Hong, Hsieh, "A Reward-Free Viewpoint on
 Multi-Objective RL", ICLR 2026), continuous (MuJoCo) and discrete (DST, Fruit Tree).
 
-Facts: shared/reference/morl-fb.md. Continuous = official ``continuous/main.py@2b024ab3`` +
-``mo_agent.py@1b4a1632`` + ``module.py@aba74bcb``; discrete = ``discrete/*@1b552822``. Networks and
+Source: the official code, github.com/rl-bandits-lab/MORL-FB. Continuous = ``continuous/main.py@2b024ab3``
++ ``mo_agent.py@1b4a1632`` + ``module.py@aba74bcb``; discrete = ``discrete/*@1b552822``. Networks and
 losses live in :mod:`morlbench.core.fb` (shared with ``fb``).
 
 Continuous, per env step: act with the episode's z (TruncatedNormal σ = ``expl_std`` around
@@ -30,12 +30,15 @@ sample of λ depends only on (run seed, evaluation seed, λ), not on the order �
 buffers are part of ``state_dict``, so a finished run can be re-evaluated.
 
 Deviations from the official code, with reasons:
-- Bugs of morl-fb.md §9 not reproduced: every random stream derives from the run seed (#1);
-  targets are copies of the online nets at init (#6); the discrete per-row z pairs every reward
-  with its own transition's B (#11; ``core.fb.infer_z_per_pref``); discrete episodes reset with
-  seeds from the run's env-reset stream, not one constant seed (#12). Measured at the cpu preset,
-  200k steps, one seed each: the misaligned z trains worse (DST seed 1 UT 2.03 vs 2.77, Fruit
-  Tree seed 0 4.18 vs 4.29).
+- Bugs of the official release not reproduced: the agent seeds every RNG with 0 whatever the run
+  seed (here every random stream derives from the run seed); the target nets start random instead
+  of as copies of the online nets (here copies, as controllable_agent does); the discrete batched
+  PG-Explore (``preference_guided_exploration_batch``) tiles the next states with ``repeat`` where
+  ``repeat_interleave`` was needed, so rewards and B(s′) of different transitions are paired (here
+  every reward is paired with its own transition's B, ``core.fb.infer_z_per_pref``); discrete
+  training episodes all reset with one constant seed (here seeds from the run's env-reset stream).
+  Measured at the cpu preset, 200k steps, one seed each: the misaligned z trains worse (DST seed 1
+  UT 2.03 vs 2.77, Fruit Tree seed 0 4.18 vs 4.29).
 - Discrete measure loss: the off-diagonal target is masked by (1 − done), as in the continuous
   code; the discrete code omits the mask and so bootstraps the successor measure through terminal
   states, whose F no transition ever trains. Measured (DST seed 0, cpu preset, 200k steps): UT 5.24
@@ -63,7 +66,8 @@ Deviations from the official code, with reasons:
   checkpoint the z it gives differs from float32 by 1% (median relative norm), against 12.5% between
   two float32 inference samples of the same λ, so it changes z far less than the sampling the method
   already does. Gradient steps and test-time inference stay float32.
-- Evaluation, checkpoints and logging belong to the harness (STYLE principle 2); the official
+- Evaluation, checkpoints and logging belong to the harness (algorithms never evaluate or log
+  themselves; docs/protocol.md); the official
   training-time evaluations on fixed preference grids are not part of the algorithm.
 """
 
@@ -354,6 +358,11 @@ class MORLFB:
             self.z_memory.add(self.obs, action, r, next_obs, terminated, self.pref)
 
     # ------------------------------------------------------------------------- training
+    @property
+    def warmup_steps(self) -> int:
+        """Env steps before the first update (the harness labels them warm-up)."""
+        return int(self.cfg.start_steps)
+
     def train(self, until_env_step: int) -> Iterator[dict[str, float]]:
         cfg = self.cfg
         self._test_z.clear()
@@ -373,6 +382,8 @@ class MORLFB:
                 self._means.add(self.update())
             if self.steps % cfg.log_every == 0 or self.steps == until_env_step:
                 yield self._diagnostics()
+            else:
+                yield {}  # a safe point: the harness may stop here within one update
 
     def update(self) -> dict[str, float]:
         """One gradient step on a batch from ``memory``; returns its losses."""

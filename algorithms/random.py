@@ -54,6 +54,11 @@ class RandomPolicy:
         low, high = self.info.action_low, self.info.action_high
         return rng.uniform(low, high, size=(n, self.info.action_dim)).astype(np.float32)
 
+    @property
+    def warmup_steps(self) -> int:
+        """No warm-up: the random policy never updates."""
+        return 0
+
     def train(self, until_env_step: int) -> Iterator[dict[str, float]]:
         while self.steps < until_env_step:
             if self.obs is None:
@@ -66,6 +71,8 @@ class RandomPolicy:
                 self.episodes += 1
             if self.steps % self.cfg.log_every == 0 or self.steps == until_env_step:
                 yield {"train/episodes": float(self.episodes)}
+            else:
+                yield {}  # a safe point: the harness may stop here within one update
 
     def begin_evaluation(self, seed: int) -> None:
         """Reseed the evaluation stream (called by the harness before each evaluation)."""

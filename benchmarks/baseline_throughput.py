@@ -13,11 +13,14 @@ measured episode length otherwise).
 
     MORLBENCH_THREADS=1 python benchmarks/baseline_throughput.py              # capql/hopper3d, envelope/dst
     python benchmarks/baseline_throughput.py --pairs capql:halfcheetah2d envelope:fruit-tree --steps 5000
+    python benchmarks/baseline_throughput.py --pairs capql:hopper3d q-pensieve:hopper3d --steps 3000 \
+        --set snapshot_after=0 snapshot_every=25   # Q-Pensieve with its snapshot FIFO already full
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import platform
 import sys
@@ -28,6 +31,7 @@ from typing import Any
 import torch
 
 from morlbench import configs, envs, registry
+from morlbench.core import config as cfgmod
 from morlbench.core.seeding import SeedBundle
 from morlbench.envs.handle import Handle, StepCounter
 from morlbench.evaluation import evaluate
@@ -57,10 +61,13 @@ class Clock:
         return timed
 
 
-def measure(algo_name: str, env_name: str, preset: str, steps: int, seed: int) -> dict[str, float]:
+def measure(algo_name: str, env_name: str, preset: str, steps: int, seed: int,
+            overrides: dict[str, Any] | None = None) -> dict[str, float]:
     spec = envs.resolve(env_name)
     cls = registry.load(algo_name)
-    cfg = configs.resolve(cls, algo_name, spec.name, preset, {})
+    keys = {f.name for f in dataclasses.fields(cls.Config)}
+    mine = {k: v for k, v in (overrides or {}).items() if k in keys}  # each pair takes the keys it has
+    cfg = configs.resolve(cls, algo_name, spec.name, preset, mine)
     counter = StepCounter(allowance=10**12)
     handle = Handle(envs.env_info(spec), lambda: envs.make(spec), counter)
     torch.manual_seed(seed)
@@ -124,17 +131,21 @@ def main() -> None:
     ap.add_argument("--preset", default="cpu", choices=configs.PRESETS)
     ap.add_argument("--steps", type=int, default=10_000, help="timed env steps after the warm-up")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
+                    help="config overrides, applied to every pair whose config has the key")
     args = ap.parse_args()
+    overrides = cfgmod.parse_assignments(args.set)
     threads = int(os.environ.get("MORLBENCH_THREADS", "1"))
     torch.set_num_threads(threads)
     print(f"# {platform.processor() or platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__}, "
           f"{threads} thread(s), load average {os.getloadavg()[0]:.2f}, preset {args.preset}", file=sys.stderr)
-    cols = ("steps_per_s_wall", "steps_per_s_cpu", "update_cpu_ms", "update_share", "env_share", "act_share",
-            "curve_eval_steps", "curve_eval_cpu_s", "eval_us_per_step", "final_eval_cpu_min", "run_cpu_min")
+    cols = ("wall_s", "cpu_s", "steps_per_s_wall", "steps_per_s_cpu", "update_cpu_ms", "update_share", "env_share",
+            "act_share", "curve_eval_steps", "curve_eval_wall_s", "curve_eval_cpu_s", "eval_us_per_step",
+            "final_eval_cpu_min", "run_cpu_min")
     print("pair\t" + "\t".join(cols))
     for pair in args.pairs:
         algo_name, _, env_name = pair.partition(":")
-        row = measure(algo_name, env_name, args.preset, args.steps, args.seed)
+        row = measure(algo_name, env_name, args.preset, args.steps, args.seed, overrides)
         print(pair + "\t" + "\t".join(f"{row[c]:.3g}" for c in cols), flush=True)
     print(f"# load average at the end {os.getloadavg()[0]:.2f}; run_cpu_min extrapolates a cpu-budget run "
           "(training + curve evaluations + final evaluation) from CPU time", file=sys.stderr)

@@ -1,10 +1,16 @@
-"""Harness cost of the batched evaluation against plain single-env stepping.
+"""Harness cost of the batched evaluation against plain single-env stepping, for equal work.
 
-Measures the 500 λ × 5 episode evaluation of ``random`` on halfcheetah2d through
+Measures the 500 λ × 5 episode evaluation of a uniform random policy on halfcheetah2d through
 ``morlbench.evaluation.evaluate`` and, side by side, plain stepping of one env for the same
-number of steps (random actions, reset at episode end). Repeats are interleaved
-(A, B, A, B, …) and the median of each is reported with the ratio. Issue target: harness
-time ≤ 1.5 × raw stepping time.
+number of env steps (reset at episode end). Both sides do the same work besides stepping: the
+same action source, drawn the same way. The harness's batched policy draws one ``(live envs,
+action dim)`` block per vector step; the raw loop draws one ``(width, action dim)`` block every
+``width`` steps and takes one row per step. (Drawing one action per raw step costs more than the
+harness's block draws and made the ratio understate the harness's overhead: 0.88 reported, about
+1.15-1.19 with equal actions.) Repeats are interleaved (A, B, A, B, …); the median of each is
+reported with the ratio, in wall time and in CPU time of this process (``time.process_time``:
+on shared cores the wall time depends on the other load, the CPU time much less). Issue target:
+harness time ≤ 1.5 × raw stepping time.
 
     python benchmarks/eval_overhead.py                  # full protocol (2.5M env steps per repeat)
     python benchmarks/eval_overhead.py --prefs 50 --repeats 3
@@ -13,6 +19,7 @@ time ≤ 1.5 × raw stepping time.
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import statistics
 import time
@@ -23,24 +30,35 @@ from morlbench import envs
 from morlbench.evaluation import evaluate
 
 
-def raw_stepping(spec: envs.EnvSpec, steps: int, seed: int = 0) -> float:
-    """Seconds to take ``steps`` random-action steps in one env, resetting at episode end."""
+def raw_stepping(spec: envs.EnvSpec, steps: int, width: int, seed: int = 0) -> tuple[float, float]:
+    """Wall and CPU seconds of ``steps`` random-action steps in one env, resetting at episode end.
+
+    Actions come in blocks of ``width`` rows, one draw per ``width`` steps, like the harness's
+    batched policy draws one block per vector step.
+    """
     env = envs.make(spec)
     rng = np.random.default_rng(seed)
     low, high = env.action_space.low, env.action_space.high
-    start = time.perf_counter()
+    wall, cpu = time.perf_counter(), time.process_time()
     env.reset(seed=0)
     episode = 0
+    block = np.empty((0, len(low)), dtype=np.float32)
+    row = 0
     for _ in range(steps):
-        _, _, terminated, truncated, _ = env.step(rng.uniform(low, high).astype(np.float32))
+        if row == len(block):
+            block = rng.uniform(low, high, size=(width, len(low))).astype(np.float32)
+            row = 0
+        _, _, terminated, truncated, _ = env.step(block[row])
+        row += 1
         if terminated or truncated:
             episode += 1
             env.reset(seed=episode)
-    return time.perf_counter() - start
+    return time.perf_counter() - wall, time.process_time() - cpu
 
 
-def harness(spec: envs.EnvSpec, prefs: np.ndarray, episodes: int, width: int, seed: int = 0) -> tuple[float, int]:
-    """Seconds and env steps of one batched evaluation of the uniform random policy."""
+def harness(spec: envs.EnvSpec, prefs: np.ndarray, episodes: int, width: int,
+            seed: int = 0) -> tuple[float, float, int]:
+    """Wall and CPU seconds and env steps of one batched evaluation of the uniform random policy."""
     rng = np.random.default_rng(seed)
     env = envs.make(spec)
     low, high = env.action_space.low, env.action_space.high
@@ -48,10 +66,10 @@ def harness(spec: envs.EnvSpec, prefs: np.ndarray, episodes: int, width: int, se
     def act(obs: np.ndarray, lam: np.ndarray) -> np.ndarray:
         return rng.uniform(low, high, size=(len(obs), len(low))).astype(np.float32)
 
-    start = time.perf_counter()
+    wall, cpu = time.perf_counter(), time.process_time()
     res = evaluate(act, lambda: envs.make(spec), prefs, episodes, gamma=spec.gamma,
                    max_episode_steps=spec.max_episode_steps, width=width)
-    return time.perf_counter() - start, res.env_steps
+    return time.perf_counter() - wall, time.process_time() - cpu, res.env_steps
 
 
 def main() -> None:
@@ -63,21 +81,32 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
     spec = envs.resolve(args.env)
+    if spec.action_kind != "continuous":
+        ap.error(f"{spec.name} has discrete actions; this benchmark draws continuous uniform actions")
     prefs = envs.eval_prefs(spec)[: args.prefs]
-    h_times, r_times = [], []
+    width = min(args.width, len(prefs) * args.episodes)
+    h_wall, h_cpu, r_wall, r_cpu = [], [], [], []
     steps = 0
+    load0 = os.getloadavg()[0]
     for rep in range(args.repeats):
-        t, steps = harness(spec, prefs, args.episodes, args.width, seed=rep)
-        h_times.append(t)
-        r_times.append(raw_stepping(spec, steps, seed=rep))
-        print(f"repeat {rep}: harness {t:.2f} s, raw {r_times[-1]:.2f} s, ratio {t / r_times[-1]:.3f}", flush=True)
-    h, r = statistics.median(h_times), statistics.median(r_times)
-    ratios = [a / b for a, b in zip(h_times, r_times, strict=True)]
-    print(f"\n{args.env}: {args.prefs} λ × {args.episodes} episodes = {steps} env steps, width {args.width}, "
-          f"{args.repeats} interleaved repeats, {platform.processor() or platform.machine()}")
-    print(f"  harness  median {h:8.2f} s  {steps / h:10.0f} steps/s")
-    print(f"  raw      median {r:8.2f} s  {steps / r:10.0f} steps/s")
-    print(f"  ratio of medians {h / r:.3f}; median of per-repeat ratios {statistics.median(ratios):.3f} (target ≤ 1.5)")
+        w, c, steps = harness(spec, prefs, args.episodes, width, seed=rep)
+        h_wall.append(w)
+        h_cpu.append(c)
+        w, c = raw_stepping(spec, steps, width, seed=rep)
+        r_wall.append(w)
+        r_cpu.append(c)
+        print(f"repeat {rep}: harness {h_wall[-1]:.2f} s wall / {h_cpu[-1]:.2f} s CPU, "
+              f"raw {r_wall[-1]:.2f} s wall / {r_cpu[-1]:.2f} s CPU, "
+              f"ratio {h_wall[-1] / r_wall[-1]:.3f} wall / {h_cpu[-1] / r_cpu[-1]:.3f} CPU", flush=True)
+    print(f"\n{spec.name}: {len(prefs)} λ × {args.episodes} episodes = {steps} env steps, width {width}, "
+          f"{args.repeats} interleaved repeats, {platform.processor() or platform.machine()}, "
+          f"load average {load0:.2f} -> {os.getloadavg()[0]:.2f}")
+    for clock, hs, rs in (("wall", h_wall, r_wall), ("CPU", h_cpu, r_cpu)):
+        h, r = statistics.median(hs), statistics.median(rs)
+        ratios = [a / b for a, b in zip(hs, rs, strict=True)]
+        print(f"  {clock:<4} harness median {h:8.2f} s {steps / h:10.0f} steps/s; raw median {r:8.2f} s "
+              f"{steps / r:10.0f} steps/s; ratio of medians {h / r:.3f}, median ratio {statistics.median(ratios):.3f}")
+    print("  target: harness ≤ 1.5 × raw")
 
 
 if __name__ == "__main__":

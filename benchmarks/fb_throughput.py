@@ -6,6 +6,9 @@ its buffers filled by synthetic transitions, split into its three phases: PG-Exp
 (every ``policy_delay``-th update). Each phase's matmul FLOPs are counted analytically (forward
 and backward Linear layers and the N×N products; element-wise work is not counted) and the
 achieved GFLOP/s is set beside a plain ``torch.mm`` of comparable size on the same device.
+Wall time and CPU time of this process (``time.process_time``, all its threads) are both
+reported: on shared cores the wall time depends on the other load; CPU time above wall time
+means several threads were busy. GFLOP/s figures are per wall second.
 
     python benchmarks/fb_throughput.py                 # paper and cpu sizes, CPU
     python benchmarks/fb_throughput.py --device cuda --sizes paper
@@ -89,22 +92,24 @@ def sync(device: str) -> None:
         torch.cuda.synchronize()
 
 
-def instrument(algo, device: str) -> dict[str, list[float]]:
-    """Wrap the three phase methods of ``algo`` with wall-clock timers."""
+def instrument(algo, device: str) -> tuple[dict[str, list[float]], dict[str, list[float]]]:
+    """Wrap the three phase methods of ``algo`` with wall-clock and CPU timers."""
     times: dict[str, list[float]] = defaultdict(list)
+    cpu_times: dict[str, list[float]] = defaultdict(list)
     for label, name in (("inference", "_train_z"), ("fb_step", "_continuous_fb_step"), ("actor", "_actor_step")):
         fn = getattr(algo, name)
 
         def timed(*args, _fn=fn, _label=label, **kw):
             sync(device)
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             out = _fn(*args, **kw)
             sync(device)
             times[_label].append(time.perf_counter() - t0)
+            cpu_times[_label].append(time.process_time() - c0)
             return out
 
         setattr(algo, name, timed)
-    return times
+    return times, cpu_times
 
 
 def mm_gflops(m: int, k: int, n: int, device: str, reps: int) -> float:
@@ -125,33 +130,38 @@ def run(name: str, sizes: Sizes, device: str, updates: int) -> None:
     fl = flops(sizes, info.obs_dim, info.action_dim)
     for _ in range(2):
         algo.update()
-    times = instrument(algo, device)
+    times, cpu_times = instrument(algo, device)
     sync(device)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for _ in range(updates):
         algo.update()
     sync(device)
     total = time.perf_counter() - t0
+    total_cpu = time.process_time() - c0
     reps = 5 if sizes.hidden >= 1024 and device == "cpu" else 20
     mm_ref = mm_gflops(sizes.batch, sizes.hidden, sizes.hidden, device, reps)
     print(f"\n{name}: batch {sizes.batch}, z_dim {sizes.z_dim}, hidden {sizes.hidden}, feature {sizes.feature}, "
           f"inference {sizes.inference}; device {device}, threads {torch.get_num_threads()}; {updates} updates")
     print(f"  torch.mm ({sizes.batch}×{sizes.hidden})·({sizes.hidden}×{sizes.hidden}): {mm_ref:8.1f} GFLOP/s")
-    print(f"  {'phase':<10} {'calls':>5} {'ms/call':>9} {'GFLOP/call':>11} {'GFLOP/s':>9} {'vs mm':>7}")
+    print(f"  {'phase':<10} {'calls':>5} {'ms/call':>9} {'CPU ms':>9} {'GFLOP/call':>11} {'GFLOP/s':>9} {'vs mm':>7}")
     work = 0.0
     for label in ("inference", "fb_step", "actor"):
         ts = times[label]
         if not ts:
             continue
         per = float(np.mean(ts))
+        per_cpu = float(np.mean(cpu_times[label]))
         work += fl[label] * len(ts)
         rate = fl[label] / per / 1e9
-        print(f"  {label:<10} {len(ts):>5} {per * 1e3:>9.2f} {fl[label] / 1e9:>11.3f} {rate:>9.1f} "
-              f"{rate / mm_ref:>7.0%}")
+        print(f"  {label:<10} {len(ts):>5} {per * 1e3:>9.2f} {per_cpu * 1e3:>9.2f} {fl[label] / 1e9:>11.3f} "
+              f"{rate:>9.1f} {rate / mm_ref:>7.0%}")
     other = total - sum(sum(v) for v in times.values())
+    other_cpu = total_cpu - sum(sum(v) for v in cpu_times.values())
     rate = work / total / 1e9
-    print(f"  {'other':<10} {'':>5} {other / updates * 1e3:>9.2f}   (batch sampling, soft updates, λ draws)")
-    print(f"  update: {updates / total:7.2f} updates/s, {total / updates * 1e3:8.1f} ms/update, "
+    print(f"  {'other':<10} {'':>5} {other / updates * 1e3:>9.2f} {other_cpu / updates * 1e3:>9.2f}   "
+          "(batch sampling, soft updates, λ draws)")
+    print(f"  update: {updates / total:7.2f} updates/s, {total / updates * 1e3:8.1f} ms/update wall, "
+          f"{total_cpu / updates * 1e3:8.1f} ms/update CPU ({total_cpu / total:.2f} CPUs busy), "
           f"{rate:7.1f} GFLOP/s = {rate / mm_ref:.0%} of torch.mm")
 
 

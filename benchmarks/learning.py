@@ -2,7 +2,8 @@
 
 Runs ``morlbench run`` once per seed (``--jobs`` at a time, one torch thread each), then reads
 the stored final evaluations and prints UT, HV, EUM, CVaR per seed with mean ± std, the wall
-time per run and, where the paper reports the same cell, the paper's figure beside it.
+and CPU time per run (the CPU time of the ``morlbench run`` child, user + system, from its
+resource usage) and, where the paper reports the same cell, the paper's figure beside it.
 
     python benchmarks/learning.py --algo morl-fb --env dst --budget cpu --seeds 0 1 2 --jobs 2
     python benchmarks/learning.py --algo morl-fb --env dst --budget 1000000 --preset cpu --seeds 1
@@ -15,6 +16,7 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -35,7 +37,21 @@ PAPER = {
 }
 
 
-def run_seed(args: argparse.Namespace, seed: int) -> tuple[int, float, str]:
+def _run_child(cmd: list[str], env: dict[str, str]) -> tuple[int, float, float, str, str]:
+    """Run ``cmd``; its exit code, wall seconds, CPU seconds (user + system), stdout and stderr."""
+    with tempfile.TemporaryFile() as out, tempfile.TemporaryFile() as err:
+        start = time.perf_counter()
+        proc = subprocess.Popen(cmd, stdout=out, stderr=err, stdin=subprocess.DEVNULL, env=env)
+        _, status, usage = os.wait4(proc.pid, 0)  # this child's own resource usage
+        wall = time.perf_counter() - start
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        out.seek(0)
+        err.seek(0)
+        return (proc.returncode, wall, usage.ru_utime + usage.ru_stime, out.read().decode(errors="replace"),
+                err.read().decode(errors="replace"))
+
+
+def run_seed(args: argparse.Namespace, seed: int) -> tuple[int, float, float, str]:
     cmd = ["morlbench", "-q", "--results", args.results, "run", "--algo", args.algo, "--env", args.env,
            "--seed", str(seed), "--budget", args.budget]
     if args.preset:
@@ -45,12 +61,10 @@ def run_seed(args: argparse.Namespace, seed: int) -> tuple[int, float, str]:
     for item in args.set:
         cmd += ["--set", item]
     env = {**os.environ, "MORLBENCH_THREADS": str(args.threads), "OMP_NUM_THREADS": str(args.threads)}
-    start = time.perf_counter()
-    proc = subprocess.run(cmd, capture_output=True, text=True, env=env)
-    wall = time.perf_counter() - start
-    if proc.returncode != 0:
-        print(proc.stderr[-2000:], file=sys.stderr)
-    return proc.returncode, wall, proc.stdout.strip().splitlines()[-1] if proc.stdout.strip() else ""
+    code, wall, cpu, stdout, stderr = _run_child(cmd, env)
+    if code != 0:
+        print(stderr[-2000:], file=sys.stderr)
+    return code, wall, cpu, stdout.strip().splitlines()[-1] if stdout.strip() else ""
 
 
 def main() -> None:
@@ -69,7 +83,7 @@ def main() -> None:
     with ThreadPoolExecutor(args.jobs) as pool:
         outcomes = list(pool.map(lambda s: run_seed(args, s), args.seeds))
     rows = []
-    for seed, (code, wall, folder) in zip(args.seeds, outcomes, strict=True):
+    for seed, (code, wall, cpu, folder) in zip(args.seeds, outcomes, strict=True):
         if code != 0 or not folder:
             print(f"seed {seed}: failed (exit {code})")
             continue
@@ -83,6 +97,7 @@ def main() -> None:
             "EUM": metrics.eum(g, prefs),
             "CVaR": metrics.cvar(g, prefs),
             "wall_s": wall,
+            "cpu_s": cpu,
             "train_s": manifest["timings"]["train_s"],
             "eval_s": manifest["timings"]["eval_s"],
         }
@@ -92,7 +107,7 @@ def main() -> None:
         sys.exit(1)
     print(f"\n{args.algo} on {args.env}, budget {args.budget}, seeds {args.seeds}, "
           f"{args.jobs} job(s) × {args.threads} thread(s)")
-    for key in ("UT", "HV", "EUM", "CVaR", "wall_s"):
+    for key in ("UT", "HV", "EUM", "CVaR", "wall_s", "cpu_s"):
         vals = np.array([r[key] for r in rows])
         sd = vals.std(ddof=1) if len(vals) > 1 else float("nan")
         print(f"  {key:6s} {vals.mean():12.4f} ± {sd:.4f}   per seed: {', '.join(f'{v:.4g}' for v in vals)}")

@@ -11,12 +11,16 @@ the optimum for some λ, which makes the per-λ normalisation blow up.) ``high``
   UT the paper reports (tab:continuous) — stored with that source, so reports name it.
 
     python benchmarks/make_normalisation.py dst walker2d ...   (default: every listed env)
+
+Prints, per env, the wall time and the CPU time of this process (``time.process_time``) of the
+measurement.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import time
 from importlib import metadata
 from pathlib import Path
 
@@ -65,7 +69,9 @@ def main() -> None:
     args = ap.parse_args()
     for name in args.envs:
         spec = envs.resolve(name)
+        wall, cpu = time.perf_counter(), time.process_time()
         low, steps = random_low(spec)
+        wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
         data = {
             "env": spec.name,
             "prefs_hash": envs.prefs_hash(envs.eval_prefs(spec)),
@@ -81,7 +87,7 @@ def main() -> None:
                 data["high"] = [PAPER_TOPLINE[spec.name]] * len(low)
                 data["high_source"] = "constant: MORL-FB UT reported in the paper (tab:continuous); no SAC experts yet"
         (OUT / f"norm_{spec.name}.json").write_text(json.dumps(data) + "\n")
-        print(f"{name}: mean random UT {np.mean(low):.3f} over {steps} env steps")
+        print(f"{name}: mean random UT {np.mean(low):.3f} over {steps} env steps ({wall:.1f} s wall, {cpu:.1f} s CPU)")
 
 
 if __name__ == "__main__":

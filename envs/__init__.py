@@ -22,6 +22,7 @@ from morlbench.core import weights
 from morlbench.core.protocol import EnvInfo
 from morlbench.envs.specs import (
     BUDGET_NAMES,
+    GENERIC_TERMINATION,
     SPECS,
     Budget,
     EnvSpec,
@@ -39,6 +40,7 @@ __all__ = [
     "Budget",
     "EnvSpec",
     "UnknownEnvError",
+    "discounted_front",
     "env_info",
     "eval_prefs",
     "known_front",
@@ -48,7 +50,7 @@ __all__ = [
     "spec_names",
 ]
 
-#: Size of the final evaluation set Λ (DESIGN §3).
+#: Size of the final evaluation set Λ (docs/protocol.md).
 N_EVAL_PREFS = 500
 
 
@@ -162,6 +164,7 @@ def _generic_spec(gym_id: str) -> EnvSpec:
         pref_seed=seed,
         budgets=_discrete_budgets(200_000) if discrete else _mujoco_budgets(),
         description="MO-Gymnasium id (no curated data)",
+        termination=GENERIC_TERMINATION.get(gym_id),
     )
 
 
@@ -213,6 +216,10 @@ def env_info(spec: EnvSpec) -> EnvInfo:
         gamma=spec.gamma,
         max_episode_steps=spec.max_episode_steps,
         objective_names=spec.objectives,
+        known_front=None if spec.known_front is None else functools.partial(discounted_front, spec),
+        termination=spec.termination,
+        max_return=spec.max_return,
+        return_scale=spec.return_scale,
     )
 
 
@@ -235,6 +242,25 @@ def known_front(spec: EnvSpec) -> np.ndarray | None:
         return None
     text = resources.files("morlbench.envs").joinpath("data", spec.known_front).read_text()
     return np.asarray(json.loads(text)["front"], dtype=float)
+
+
+def discounted_front(spec: EnvSpec, gamma: float) -> np.ndarray:
+    """The known Pareto front of γ-discounted returns, ``(m, d)``: the frozen file at γ = 1,
+    MO-Gymnasium's ``pareto_front(gamma)`` of the built env otherwise (checked against the file's
+    size). Raises ``ValueError`` for an env without a known front."""
+    front = known_front(spec)
+    if front is None:
+        raise ValueError(f"{spec.name} has no known Pareto front")
+    if gamma == 1.0:
+        return front
+    env = make(spec)
+    try:
+        points = np.asarray(env.unwrapped.pareto_front(gamma=float(gamma)), dtype=float)
+    finally:
+        env.close()
+    if points.shape != front.shape:
+        raise RuntimeError(f"{spec.name}: discounted front has shape {points.shape}, the frozen one {front.shape}")
+    return points
 
 
 def normalisation(spec: EnvSpec, n_prefs: int = N_EVAL_PREFS) -> dict[str, Any] | None:

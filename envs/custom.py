@@ -1,9 +1,10 @@
 """The three custom environments of the official MORL-FB code, on Gymnasium v4 MuJoCo dynamics.
 
 `mo-hopper2d-v0`, `mo-hopper4d-v0` and `mo-humanoid5d-v0` follow `continuous/environments/*.py` of
-`rl-bandits-lab/MORL-FB` (reference/environments.md §3) and the MO-Gymnasium contract: `reward_dim`, an
+`rl-bandits-lab/MORL-FB` (github.com/rl-bandits-lab/MORL-FB) and the MO-Gymnasium contract: `reward_dim`, an
 unbounded `reward_space` Box of shape (d,), a float32 vector reward, and the base env's healthy rule for
-`terminated` (environments.md §6). The healthy reward h is added to every objective and, as in v4, is paid on
+`terminated` (Hopper: z > 0.7, |angle| < 0.2, state within ±100; Humanoid: 1.0 < z < 2.0). The healthy
+reward h is added to every objective and, as in v4, is paid on
 the terminal step too (Gymnasium #526). Call `register_custom_envs()` before `mo_gymnasium.make(id)`.
 """
 
@@ -85,7 +86,7 @@ class MOHopper2dEnv(_MOHopperEnv):
     - 1: energy −Σa² of the raw action.
 
     h = `healthy_reward` (default 1.0) is added to both. Not MO-Gymnasium's `mo-hopper-2d-v4`, which folds the
-    cost into [x_vel, 10Δz]. Source: reference/environments.md §2–3.
+    cost into [x_vel, 10Δz]. Source: the official `continuous/environments/` Hopper class.
     """
 
     reward_dim = 2
@@ -108,7 +109,8 @@ class MOHopper4dEnv(_MOHopperEnv):
     - 3: z_vel = obs[6] of the observation the step returns, i.e. qvel[1] clipped to [−10, 10] as Hopper v4's
       observation clips velocities.
 
-    h = `healthy_reward` (default 1.0) is added to all four. Source: reference/environments.md §2–3.
+    h = `healthy_reward` (default 1.0) is added to all four. Source: the official `continuous/environments/`
+    Hopper class.
     """
 
     reward_dim = 4
@@ -134,7 +136,7 @@ class MOHumanoid5dEnv(HumanoidEnv):
     obs[21] = qpos[23] (`left_elbow`) and obs[18] = qpos[20] (`right_elbow`), so 2 and 3 are absolute
     finite-difference elbow speeds, not the signed qvel. h = `healthy_reward` (here default 1.0, not v4's 5.0)
     is added to all five. The official class docstring calls it 2-dimensional; it is 5-dimensional.
-    Source: reference/environments.md §2–3.
+    Source: the official `continuous/environments/` Humanoid class.
     """
 
     reward_dim = 5

@@ -2,7 +2,7 @@
 
 :class:`StepCounter` is shared by every env of a run; :class:`CountedEnv` wraps each env an
 algorithm gets from :class:`Handle.make` and counts (and caps) its steps and resets, as brax
-counts ``reset``/``step`` calls (STYLE principle 11).
+counts ``reset``/``step`` calls (the budget is counted by the harness, never trusted from the algorithm).
 """
 
 from __future__ import annotations

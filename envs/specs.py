@@ -2,17 +2,20 @@
 
 A spec binds a short name (the paper's task names) to a Gymnasium id plus kwargs, and carries
 what MO-Gymnasium does not: objective names, the HV reference point (with its source), the
-evaluation preference-set seed, the named budgets and the learning-curve schedule. Facts from
-``reference/environments.md`` §2, §5; protocol from ``DESIGN.md`` §3.
+evaluation preference-set seed, the named budgets and the learning-curve schedule. Each spec's
+``ref_point_source`` names where its reference point comes from; the protocol is docs/protocol.md.
 """
 
 from __future__ import annotations
 
 import difflib
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any
+
+from morlbench.core.termination import ObsBounds, TerminationRule, cell
 
 BUDGET_NAMES = ("smoke", "cpu", "paper")
 
@@ -22,8 +25,36 @@ def _frozen(d: Mapping[str, Any]) -> Mapping[str, Any]:
 
 
 @dataclass(frozen=True, slots=True)
+class EvalProtocol:
+    """The final evaluation of a run: how many λ of Λ, episodes per λ, and an episode cap.
+
+    Attributes:
+        name: ``full`` (the benchmark's protocol: 500 λ × 5 episodes, the env's own time limit)
+            or ``smoke`` (a reduced one that takes seconds, for checking that things run).
+            Runs of different protocols are never pooled in a report.
+        prefs: preferences of the final evaluation (the first ones of Λ).
+        episodes: episodes per preference.
+        max_episode_steps: cap on the length of every evaluation episode of the run (curve,
+            final and grid evaluations); ``None``: the env's own time limit.
+    """
+
+    name: str
+    prefs: int
+    episodes: int
+    max_episode_steps: int | None = None
+
+
+#: The benchmark's evaluation protocol: 500 λ × 5 episodes at the env's time limit.
+FULL_PROTOCOL = EvalProtocol("full", prefs=500, episodes=5)
+#: ``smoke`` on MuJoCo envs: 20 λ × 2 episodes of at most 200 steps.
+SMOKE_PROTOCOL_MUJOCO = EvalProtocol("smoke", prefs=20, episodes=2, max_episode_steps=200)
+#: ``smoke`` on the discrete envs (whose episodes are short anyway): 20 λ × 2 episodes.
+SMOKE_PROTOCOL_DISCRETE = EvalProtocol("smoke", prefs=20, episodes=2)
+
+
+@dataclass(frozen=True, slots=True)
 class Budget:
-    """A named budget: training env steps and the learning-curve schedule.
+    """A named budget: training env steps, the learning-curve schedule, the final evaluation.
 
     Attributes:
         steps: training environment steps.
@@ -31,6 +62,8 @@ class Budget:
         curve_prefs: number of preferences of the learning-curve set (the first ones of Λ).
         curve_episodes: episodes per preference in learning-curve evaluations.
         checkpoint_every: env steps between checkpoints.
+        protocol: the evaluation protocol a run of this budget uses unless told otherwise
+            (``--eval-protocol``, ``--eval-prefs``, ``--eval-episodes``).
     """
 
     steps: int
@@ -38,6 +71,7 @@ class Budget:
     curve_prefs: int
     curve_episodes: int
     checkpoint_every: int
+    protocol: EvalProtocol = FULL_PROTOCOL
 
 
 @dataclass(frozen=True, slots=True)
@@ -64,6 +98,13 @@ class EnvSpec:
         ut_scale: power of ten the paper divides UT by in its tables (display only).
         custom: the id is one of morlbench's custom envs (``envs/custom.py``).
         description: one line for ``morlbench list envs``.
+        termination: the env's rule for ``terminated``, as data (model-based methods imagine
+            transitions with it); ``None`` where no rule is recorded.
+        max_return: an upper bound of each objective's undiscounted episode return (and of any
+            return-to-go), ``inf`` where the reward has none; ``None``: unknown. Command-
+            conditioned methods (PCN) clip desired returns to it.
+        return_scale: the magnitude of each objective's undiscounted episode return, for
+            normalising return inputs (PCN's command scaling); ``None``: unknown.
     """
 
     name: str
@@ -85,6 +126,9 @@ class EnvSpec:
     ut_scale: int = 0
     custom: bool = False
     description: str = ""
+    termination: TerminationRule | None = None
+    max_return: tuple[float, ...] | None = None
+    return_scale: tuple[float, ...] | None = None
     extra: Mapping[str, Any] = field(default_factory=lambda: _frozen({}))
 
     @property
@@ -101,7 +145,8 @@ class EnvSpec:
 def _mujoco_budgets(cpu_steps: int = 200_000) -> Mapping[str, Budget]:
     return _frozen(
         {
-            "smoke": Budget(steps=2_000, eval_every=1_000, curve_prefs=4, curve_episodes=1, checkpoint_every=1_000),
+            "smoke": Budget(steps=2_000, eval_every=1_000, curve_prefs=4, curve_episodes=1, checkpoint_every=1_000,
+                            protocol=SMOKE_PROTOCOL_MUJOCO),
             "cpu": Budget(
                 steps=cpu_steps,
                 eval_every=cpu_steps // 10,
@@ -119,7 +164,8 @@ def _mujoco_budgets(cpu_steps: int = 200_000) -> Mapping[str, Budget]:
 def _discrete_budgets(cpu_steps: int) -> Mapping[str, Budget]:
     return _frozen(
         {
-            "smoke": Budget(steps=2_000, eval_every=1_000, curve_prefs=20, curve_episodes=1, checkpoint_every=1_000),
+            "smoke": Budget(steps=2_000, eval_every=1_000, curve_prefs=20, curve_episodes=1, checkpoint_every=1_000,
+                            protocol=SMOKE_PROTOCOL_DISCRETE),
             "cpu": Budget(
                 steps=cpu_steps,
                 eval_every=cpu_steps // 20,
@@ -135,7 +181,63 @@ def _discrete_budgets(cpu_steps: int) -> Mapping[str, Budget]:
 
 
 _PAPER_REF = "MORL-FB paper tab:referencepoint (undiscounted returns)"
+
+# Termination rules (terminate_when_unhealthy=True in every MuJoCo spec), read from the observation
+# with the current x (and y) positions excluded, as every spec builds its env. The custom envs
+# inherit their base env's rule.
+HOPPER_V4_RULE = TerminationRule(
+    healthy=(ObsBounds((0,), low=0.7), ObsBounds((1,), -0.2, 0.2), ObsBounds(tuple(range(1, 11)), -100.0, 100.0)),
+    source="Gymnasium hopper_v4 is_healthy: z = obs[0] > 0.7, -0.2 < angle = obs[1] < 0.2, obs[1:] within ±100",
+)
+WALKER2D_V4_RULE = TerminationRule(
+    healthy=(ObsBounds((0,), 0.8, 2.0), ObsBounds((1,), -1.0, 1.0)),
+    source="Gymnasium walker2d_v4 is_healthy: 0.8 < z = obs[0] < 2.0, -1 < angle = obs[1] < 1",
+)
+ANT_V4_RULE = TerminationRule(
+    healthy=(ObsBounds((0,), 0.2, 1.0, closed=True),),
+    finite=True,
+    source="Gymnasium ant_v4 is_healthy: the state is finite and 0.2 <= z = obs[0] <= 1.0",
+)
+HUMANOID_V4_RULE = TerminationRule(
+    healthy=(ObsBounds((0,), 1.0, 2.0),),
+    source="Gymnasium humanoid_v4 is_healthy: 1.0 < z = obs[0] < 2.0",
+)
+NEVER_RULE = TerminationRule(source="Gymnasium half_cheetah_v4: never terminates")
+#: (row, column) of the ten treasures of MO-Gymnasium's default (convex) Deep Sea Treasure map.
+DST_TREASURES = ((1, 0), (2, 1), (3, 2), (4, 3), (4, 4), (4, 5), (7, 6), (7, 7), (9, 8), (10, 9))
+DST_RULE = TerminationRule(
+    goals=tuple(cell(*c) for c in DST_TREASURES),
+    source="MO-Gymnasium deep_sea_treasure: the submarine reaches a treasure cell",
+)
+
+
+def _fruit_tree_rule(depth: int) -> TerminationRule:
+    return TerminationRule(
+        goals=((ObsBounds((0,), depth - 0.5, closed=True),),),
+        source=f"MO-Gymnasium fruit_tree: the row index obs[0] reaches the leaves (depth {depth})",
+    )
+
+
+#: Rules of MO-Gymnasium ids without a listed spec, by exact registered id.
+GENERIC_TERMINATION: Mapping[str, TerminationRule] = _frozen(
+    {
+        "mo-mountaincarcontinuous-v0": TerminationRule(
+            goals=((ObsBounds((0,), 0.45, closed=True), ObsBounds((1,), 0.0, closed=True)),),
+            source="MO-Gymnasium continuous_mountain_car: position obs[0] >= 0.45 and velocity obs[1] >= 0",
+        ),
+    }
+)
 _HEALTHY = "+ healthy reward on every objective"
+
+# Return bounds and scales (EnvSpec.max_return / return_scale). DST: the best treasure (23.7, the
+# frozen front's maximum) and at least one step (time <= -1); time magnitude = the 50-step limit.
+# Fruit Tree: every nutrient value of the depth-5/6/7 trees is below 10 (the frozen fronts' maxima
+# are 9.64 / 9.59 / 9.50). MuJoCo: the energy objectives are -sum(a^2) (<= 0) plus the healthy reward
+# 1.0 on each of at most 1000 steps, so <= 1000; HalfCheetah's -0.1*sum(a^2) is <= 0; velocity,
+# height and elbow-speed objectives have no upper bound (inf). Scale: 1000-step episodes of rewards
+# of order one per step.
+_INF = math.inf
+_MUJOCO_SCALE = 1000.0
 
 SPECS: tuple[EnvSpec, ...] = (
     EnvSpec(
@@ -157,6 +259,9 @@ SPECS: tuple[EnvSpec, ...] = (
         hv_scale=2,
         ut_scale=0,
         description="Deep Sea Treasure (convex map), 50-step episodes",
+        termination=DST_RULE,
+        max_return=(23.7, -1.0),
+        return_scale=(23.7, 50.0),
     ),
     EnvSpec(
         name="fruit-tree",
@@ -177,6 +282,9 @@ SPECS: tuple[EnvSpec, ...] = (
         hv_scale=4,
         ut_scale=0,
         description="Fruit Tree Navigation, depth 6 (episodes last 6 steps)",
+        termination=_fruit_tree_rule(6),
+        max_return=(10.0,) * 6,
+        return_scale=(10.0,) * 6,
     ),
     EnvSpec(
         name="fruit-tree5",
@@ -196,6 +304,9 @@ SPECS: tuple[EnvSpec, ...] = (
         known_front="fruit_tree_d5_front.json",
         hv_scale=4,
         description="Fruit Tree Navigation, depth 5",
+        termination=_fruit_tree_rule(5),
+        max_return=(10.0,) * 6,
+        return_scale=(10.0,) * 6,
     ),
     EnvSpec(
         name="fruit-tree7",
@@ -215,6 +326,9 @@ SPECS: tuple[EnvSpec, ...] = (
         known_front="fruit_tree_d7_front.json",
         hv_scale=4,
         description="Fruit Tree Navigation, depth 7",
+        termination=_fruit_tree_rule(7),
+        max_return=(10.0,) * 6,
+        return_scale=(10.0,) * 6,
     ),
     EnvSpec(
         name="halfcheetah2d",
@@ -234,6 +348,9 @@ SPECS: tuple[EnvSpec, ...] = (
         hv_scale=8,
         ut_scale=3,
         description="HalfCheetah v4: [reward_run, −0.1·Σa²], no termination",
+        termination=NEVER_RULE,
+        max_return=(_INF, 0.0),
+        return_scale=(_MUJOCO_SCALE,) * 2,
     ),
     EnvSpec(
         name="walker2d",
@@ -253,6 +370,9 @@ SPECS: tuple[EnvSpec, ...] = (
         hv_scale=7,
         ut_scale=3,
         description=f"Walker2d v4: [x_vel, −Σa²] {_HEALTHY}",
+        termination=WALKER2D_V4_RULE,
+        max_return=(_INF, 1000.0),
+        return_scale=(_MUJOCO_SCALE,) * 2,
     ),
     EnvSpec(
         name="hopper2d",
@@ -270,6 +390,9 @@ SPECS: tuple[EnvSpec, ...] = (
         budgets=_mujoco_budgets(),
         custom=True,
         description=f"Hopper v4 (custom): [x_vel, −Σa²] {_HEALTHY}; transfer source",
+        termination=HOPPER_V4_RULE,
+        max_return=(_INF, 1000.0),
+        return_scale=(_MUJOCO_SCALE,) * 2,
     ),
     EnvSpec(
         name="hopper3d",
@@ -289,6 +412,9 @@ SPECS: tuple[EnvSpec, ...] = (
         hv_scale=11,
         ut_scale=3,
         description=f"Hopper v4: [x_vel, 10·(z − z₀), −Σa²] {_HEALTHY}",
+        termination=HOPPER_V4_RULE,
+        max_return=(_INF, _INF, 1000.0),
+        return_scale=(_MUJOCO_SCALE,) * 3,
     ),
     EnvSpec(
         name="hopper4d",
@@ -308,6 +434,9 @@ SPECS: tuple[EnvSpec, ...] = (
         hv_scale=13,
         ut_scale=3,
         description=f"Hopper v4 (custom): [x_vel, 10·Δz, −Σa², z_vel] {_HEALTHY}",
+        termination=HOPPER_V4_RULE,
+        max_return=(_INF, _INF, 1000.0, _INF),
+        return_scale=(_MUJOCO_SCALE,) * 4,
     ),
     EnvSpec(
         name="ant3d",
@@ -327,6 +456,9 @@ SPECS: tuple[EnvSpec, ...] = (
         hv_scale=11,
         ut_scale=3,
         description=f"Ant v4: [x_vel, y_vel, −Σa²] {_HEALTHY}",
+        termination=ANT_V4_RULE,
+        max_return=(_INF, _INF, 1000.0),
+        return_scale=(_MUJOCO_SCALE,) * 3,
     ),
     EnvSpec(
         name="humanoid2d",
@@ -346,6 +478,9 @@ SPECS: tuple[EnvSpec, ...] = (
         hv_scale=7,
         ut_scale=2,
         description=f"Humanoid v4, healthy_reward 1.0: [x_vel, −Σctrl²] {_HEALTHY}",
+        termination=HUMANOID_V4_RULE,
+        max_return=(_INF, 1000.0),
+        return_scale=(_MUJOCO_SCALE,) * 2,
     ),
     EnvSpec(
         name="humanoid5d",
@@ -365,6 +500,9 @@ SPECS: tuple[EnvSpec, ...] = (
         hv_scale=16,
         ut_scale=3,
         description=f"Humanoid v4 (custom): [x_vel, y_vel, |ω_l elbow|, |ω_r elbow|, −Σctrl²] {_HEALTHY}",
+        termination=HUMANOID_V4_RULE,
+        max_return=(_INF, _INF, _INF, _INF, 1000.0),
+        return_scale=(_MUJOCO_SCALE,) * 5,
     ),
 )
 

@@ -1,10 +1,13 @@
-"""One batched evaluation function for every algorithm (DESIGN §2).
+"""One batched evaluation function for every algorithm (docs/protocol.md).
 
 All (λ, episode) pairs of an evaluation roll out together: a pool of environments steps in
 lock-step, with one batched ``act(obs, prefs)`` call per time step over the pairs still
 running. When a pair's episode ends its environment is reset for the next pending pair, so the
 pool stays full until the tail. Episode ``i`` of every λ resets with seed ``reset_seeds[i]``
 (0..E−1 by default). Actions are whatever ``act`` returns (greedy, by the protocol).
+
+An evaluation can be stopped between two time steps (``stop``): it then raises
+:class:`EvaluationInterrupted` and returns nothing, so no caller ever stores half of one.
 """
 
 from __future__ import annotations
@@ -20,6 +23,10 @@ import numpy as np
 #: Default pool width: enough for batched policy calls to be efficient, small enough that
 #: 500 MuJoCo envs fit comfortably in memory.
 DEFAULT_WIDTH = 500
+
+
+class EvaluationInterrupted(Exception):
+    """``stop()`` returned True during an evaluation; nothing of it was returned."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -70,6 +77,8 @@ def evaluate(
     width: int = DEFAULT_WIDTH,
     select: Callable[[np.ndarray], np.ndarray] | None = None,
     envs: list[Any] | None = None,
+    stop: Callable[[], bool] | None = None,
+    progress: Callable[[int, int], None] | None = None,
 ) -> EvalResult:
     """Roll out every (λ, episode) pair of ``prefs × range(episodes)``.
 
@@ -86,6 +95,13 @@ def evaluate(
             non-conditioned algorithm uses for each λ.
         envs: a list of environments to reuse across evaluations; missing ones are built
             (cloned from the first, or with ``env_factory``) and appended to it in place.
+        stop: called before every time step of the pool; when it returns True the evaluation
+            ends at once with :class:`EvaluationInterrupted`.
+        progress: ``progress(done, total)`` after every time step in which episodes ended
+            (``done`` finished (λ, episode) pairs of ``total``).
+
+    Raises:
+        EvaluationInterrupted: ``stop()`` returned True.
     """
     start = time.perf_counter()
     prefs = np.asarray(prefs, dtype=np.float64)
@@ -142,7 +158,10 @@ def evaluate(
 
     steps = 0
     active = list(range(pool_size))
+    done = 0
     while active:
+        if stop is not None and stop():
+            raise EvaluationInterrupted(f"stopped after {done} of {n_pairs} episodes")
         actions = act(obs_buf[active], slot_pref[active])
         finished = []
         for k, slot in enumerate(active):
@@ -164,6 +183,9 @@ def evaluate(
                 else:
                     slot_pair[slot] = -1
             active = [slot for slot in active if slot_pair[slot] >= 0]
+            done += len(finished)
+            if progress is not None:
+                progress(done, n_pairs)
     return EvalResult(
         returns=returns.reshape(n_prefs, episodes, d),
         disc_returns=disc.reshape(n_prefs, episodes, d),

@@ -51,7 +51,7 @@ def reevaluate(
     if not steps:
         raise EvalError(f"{run_dir}: no checkpoint to evaluate")
     if step is None:
-        found = ckpts.load_latest()
+        found = ckpts.load_latest(quarantine=False)  # never touch the run's own files
         assert found is not None
         step, state, _ = found
     elif step not in steps:

@@ -16,6 +16,13 @@ ALGORITHMS: dict[str, str] = {
     "fb": "morlbench.algorithms.fb:FB",
     "capql": "morlbench.algorithms.capql:CAPQL",
     "envelope": "morlbench.algorithms.envelope:Envelope",
+    "pd-morl": "morlbench.algorithms.pd_morl:PDMORL",
+    "q-pensieve": "morlbench.algorithms.q_pensieve:QPensieve",
+    "morld": "morlbench.algorithms.morld:MORLD",
+    "sfols": "morlbench.algorithms.sfols:SFOLS",
+    "gpi-ls": "morlbench.algorithms.gpi_ls:GPILS",
+    "gpi-pd": "morlbench.algorithms.gpi_pd:GPIPD",
+    "pcn": "morlbench.algorithms.pcn:PCN",
 }
 
 

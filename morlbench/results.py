@@ -1,6 +1,6 @@
 """The results store: run folders, manifests, tidy return tables, atomic writes.
 
-The store is the contract between training and reporting (STYLE principle 9)::
+The store is the contract between training and reporting (reports read nothing else)::
 
     <root>/<env>/<algo>/<config-hash>/seed-<k>/
       manifest.json       status, config, budget, seeds, versions, timings (the last write)

@@ -1,4 +1,4 @@
-"""Aggregate statistics across runs and tasks over rliable, seeded (``shared/reference/evaluation.md`` §5).
+"""Aggregate statistics across runs and tasks over rliable, seeded (definitions: docs/metrics.md).
 
 Data contract (rliable's): ``score_dict`` maps an algorithm name to ``ndarray[n_runs, n_tasks]`` of per-run
 scores (normalised UT on the 0–100 scale in the report). A missing run (failed, diverged or never run seed)
@@ -19,12 +19,13 @@ import contextlib
 import hashlib
 import itertools
 from collections.abc import Callable, Iterator, Mapping, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.stats
 from numpy.typing import ArrayLike, NDArray
-from rliable import library
-from rliable.metrics import aggregate_iqm, aggregate_mean, aggregate_median, aggregate_optimality_gap
+
+if TYPE_CHECKING:  # imported on first use (module __getattr__ below)
+    from rliable.metrics import aggregate_iqm, aggregate_mean, aggregate_median, aggregate_optimality_gap
 
 __all__ = [
     "METRICS",
@@ -38,6 +39,19 @@ __all__ = [
     "seeded_global_numpy",
 ]
 
+_RLIABLE_AGGREGATES = ("aggregate_iqm", "aggregate_mean", "aggregate_median", "aggregate_optimality_gap")
+
+
+def __getattr__(name: str) -> object:
+    """rliable's aggregates, re-exported; rliable (and scipy.stats under it, a second of CPU time at import)
+    loads only when they or the ``rliable`` backend are used: the report's own paths never need it."""
+    if name in _RLIABLE_AGGREGATES:
+        from rliable import metrics as rliable_metrics
+
+        return getattr(rliable_metrics, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 FloatArray = NDArray[np.float64]
 Interval = tuple[float, float, float]
 
@@ -46,6 +60,9 @@ METRICS = ("iqm", "median", "mean", "optimality_gap")
 
 # Upper bound on the elements of one block of bootstrap resamples in the own (ragged) path.
 _BLOCK_ELEMENTS = 1 << 22
+# Elements of one block of replicates where the block size leaves the draws unchanged: small enough for the
+# temporaries to stay in cache (4-5x faster than one large block at 50,000 replicates).
+_CACHE_ELEMENTS = 1 << 16
 
 
 @contextlib.contextmanager
@@ -116,7 +133,16 @@ def _task_columns(scores: FloatArray) -> list[FloatArray]:
 
 
 def _batched_iqm(tasks: Sequence[FloatArray], gamma: float) -> FloatArray:
-    return np.asarray(scipy.stats.trim_mean(np.concatenate(tasks, axis=1), proportiontocut=0.25, axis=1))
+    return _trim_mean_quarter(np.concatenate(tasks, axis=1))
+
+
+def _trim_mean_quarter(x: FloatArray) -> FloatArray:
+    """``scipy.stats.trim_mean(x, 0.25, axis=1)``, by the same partition and mean (bit-identical)."""
+    n = x.shape[1]
+    low = int(0.25 * n)
+    high = n - low
+    part = np.partition(x, (low, high - 1), axis=1)
+    return np.mean(part[:, low:high], axis=1)
 
 
 def _batched_median(tasks: Sequence[FloatArray], gamma: float) -> FloatArray:
@@ -140,6 +166,8 @@ _BATCHED: dict[str, Callable[[Sequence[FloatArray], float], FloatArray]] = {
 
 
 def _rliable_aggregate(name: str, gamma: float) -> Callable[[FloatArray], float]:
+    from rliable.metrics import aggregate_iqm, aggregate_mean, aggregate_median, aggregate_optimality_gap
+
     if name == "iqm":
         return aggregate_iqm
     if name == "median":
@@ -149,10 +177,13 @@ def _rliable_aggregate(name: str, gamma: float) -> Callable[[FloatArray], float]
     return lambda scores: aggregate_optimality_gap(scores, gamma=gamma)
 
 
-def _percentile_interval(results: FloatArray, confidence: float) -> tuple[FloatArray, FloatArray]:
-    """Percentile bootstrap interval per column of ``results: ndarray[reps, k]`` (as arch's 'percentile')."""
+def _percentile_interval(
+    results: FloatArray, confidence: float, axis: int = 0
+) -> tuple[FloatArray, FloatArray]:
+    """Percentile bootstrap interval per column of ``results: ndarray[reps, k]`` (as arch's 'percentile');
+    ``axis=1`` for replicates along the rows (``ndarray[k, reps]``, contiguous per column: faster)."""
     alpha = (1.0 - confidence) / 2.0
-    low, high = np.percentile(results, [100.0 * alpha, 100.0 * (1.0 - alpha)], axis=0)
+    low, high = np.percentile(results, [100.0 * alpha, 100.0 * (1.0 - alpha)], axis=axis)
     return low, high
 
 
@@ -244,10 +275,9 @@ def interval_estimates(
     unknown = [m for m in names if m not in METRICS]
     if unknown or not names:
         raise ValueError(f"metrics must be a non-empty subset of {METRICS}; got {tuple(names)}")
-    rliable_funcs = [_rliable_aggregate(m, gamma) for m in names]
 
     def func(scores: FloatArray) -> FloatArray:
-        return np.array([f(scores) for f in rliable_funcs])
+        return np.array([_rliable_aggregate(m, gamma)(scores) for m in names])
 
     def statistic(tasks: Sequence[FloatArray]) -> FloatArray:
         return np.stack([_BATCHED[m](tasks, gamma) for m in names], axis=1)
@@ -260,6 +290,8 @@ def interval_estimates(
                 scores, statistic, reps=reps, confidence=confidence, rng=np.random.default_rng(algo_seed)
             )
         else:
+            from rliable import library
+
             with seeded_global_numpy(algo_seed):
                 points, cis = library.get_interval_estimates(
                     {algo: scores},
@@ -295,6 +327,40 @@ def _resample_counts(
         flat = rng.integers(0, n, size=(reps, n)) + n * np.arange(reps)[:, None]
         out.append(np.bincount(flat.ravel(), minlength=reps * n).reshape(reps, n).astype(np.float32))
     return out
+
+
+def _poi_replicates(
+    columns: Mapping[str, Sequence[FloatArray]], counts: Mapping[str, Sequence[NDArray[np.float32]]], reps: int
+) -> dict[tuple[str, str], FloatArray]:
+    """``Σ_m c_a,mᵀ C_ab,m c_b,m / (n_a,m·n_b,m)`` per replicate for every pair ``(a, b)``, ``a`` before ``b``.
+
+    Per task, one kernel over all algorithms' runs pooled and one matrix of all resample counts; each
+    algorithm's counts times its kernel rows give every later algorithm's bilinear forms at once. The kernel
+    is doubled to integers, so every sum is an exact integer in float64 and the result equals the pairwise
+    computation bit for bit (the per-task terms are added in task order).
+
+    Returns:
+        ``{(a, b): ndarray[reps]}`` (not yet divided by the number of tasks).
+    """
+    names = list(columns)
+    boots = {pair: np.zeros(reps) for pair in itertools.combinations(names, 2)}
+    for m in range(len(columns[names[0]])):
+        runs = [columns[name][m] for name in names]
+        sizes = np.array([x.size for x in runs])
+        offsets = np.concatenate([[0], np.cumsum(sizes)])
+        pooled = np.concatenate(runs)
+        twice = 2.0 * _poi_matrix(pooled, pooled)
+        block = max(1, _CACHE_ELEMENTS // pooled.size)
+        for start in range(0, reps, block):
+            stop = min(reps, start + block)
+            c = np.concatenate([counts[name][m][start:stop] for name in names], axis=1).astype(np.float64)
+            for ia, a in enumerate(names[:-1]):
+                mine, later = slice(offsets[ia], offsets[ia + 1]), slice(offsets[ia + 1], offsets[-1])
+                forms = (c[:, mine] @ twice[mine, later]) * c[:, later]
+                sums = np.add.reduceat(forms, offsets[ia + 1 : -1] - offsets[ia + 1], axis=1)
+                for k, b in enumerate(names[ia + 1 :]):
+                    boots[(a, b)][start:stop] += (sums[:, k] / 2.0) / (sizes[ia] * sizes[ia + 1 + k])
+    return boots
 
 
 def probability_of_improvement(
@@ -338,14 +404,13 @@ def probability_of_improvement(
         name: _resample_counts(cols, reps, np.random.default_rng(_derive_seed(seed, "poi", name)))
         for name, cols in columns.items()
     }
+    boots = _poi_replicates(columns, counts, reps)
     out: dict[tuple[str, str], Interval] = {}
     for a, b in itertools.combinations(arrays, 2):
-        point_ab, point_ba, boot_ab = 0.0, 0.0, np.zeros(reps)
-        for xa, xb, ca, cb in zip(columns[a], columns[b], counts[a], counts[b], strict=True):
-            kernel = _poi_matrix(xa, xb)
-            point_ab += float(kernel.mean())
+        point_ab, point_ba, boot_ab = 0.0, 0.0, boots[(a, b)]
+        for xa, xb in zip(columns[a], columns[b], strict=True):
+            point_ab += float(_poi_matrix(xa, xb).mean())
             point_ba += float(_poi_matrix(xb, xa).mean())
-            boot_ab += np.sum((ca @ kernel.astype(np.float32)) * cb, axis=1, dtype=np.float64) / kernel.size
         n_tasks = len(columns[a])
         boot_ab /= n_tasks
         # C_ba = 1 − C_abᵀ and the counts sum to the run numbers, so each (b, a) replicate is 1 − (a, b)'s.
@@ -353,6 +418,51 @@ def probability_of_improvement(
             low, high = _percentile_interval(boot[:, None], confidence)
             out[pair] = (point / n_tasks, float(low[0]), float(high[0]))
     return {(x, y): out[(x, y)] for x in arrays for y in arrays if x != y}
+
+
+def _profile_counts_bootstrap(
+    tasks: Sequence[FloatArray],
+    taus: FloatArray,
+    draw: Callable[[int], list[NDArray[np.int64]]],
+    *,
+    reps: int,
+    block: int,
+    confidence: float,
+) -> tuple[FloatArray, FloatArray]:
+    """Percentile band of the pooled score-distribution profile over ``reps`` stratified resamples.
+
+    A replicate's profile at ``τ`` is ``#{resampled scores > τ} / N``: with ``c`` the resample counts of every
+    task's runs (``N`` in all) in ascending score order, the count above ``τ`` is ``N`` minus the prefix sum
+    of ``c`` up to the first score above ``τ``. Integer counts make it exact, so a replicate equals the
+    fraction computed from the resampled scores themselves, bit for bit, at ``O(N + n_taus)`` per replicate.
+
+    Args:
+        tasks: The available runs of each task, ``ndarray[n_runs_m]`` each.
+        taus: ``ndarray[n_taus]``.
+        draw: ``draw(b)`` -> one ``ndarray[b, n_runs_m]`` of run indices per task (the resamples of ``b``
+            replicates, in the order the caller's RNG produces them).
+        reps: Replicates.
+        block: Replicates per block.
+        confidence: Band coverage.
+
+    Returns:
+        ``(low, high)``, each ``ndarray[n_taus]``.
+    """
+    pooled = np.concatenate(tasks)
+    n = pooled.size
+    order = np.argsort(pooled, kind="stable")
+    first_above = np.searchsorted(pooled[order], taus, side="right")
+    offsets = np.cumsum([0, *(t.size for t in tasks)])[:-1]
+    results = []
+    for start in range(0, reps, block):
+        b = min(block, reps - start)
+        flat = np.concatenate([idx + off for idx, off in zip(draw(b), offsets, strict=True)], axis=1)
+        rows = (flat + n * np.arange(b)[:, None]).ravel()
+        counts = np.bincount(rows, minlength=b * n).reshape(b, n)
+        prefix = np.zeros((b, n + 1), dtype=np.int64)
+        np.cumsum(counts[:, order], axis=1, out=prefix[:, 1:])
+        results.append(((n - prefix[:, first_above]) / n).T)
+    return _percentile_interval(np.concatenate(results, axis=1), confidence, axis=1)
 
 
 def performance_profile(
@@ -366,10 +476,15 @@ def performance_profile(
     """Score-distribution performance profiles with stratified-bootstrap bands.
 
     The profile at ``τ`` is the fraction of all (run, task) scores ``> τ``, pooled (rliable
-    ``create_performance_profile`` with ``use_score_distribution=True``). Rectangular arrays use rliable's
-    bootstrap inside :func:`seeded_global_numpy` with a vectorised profile function (the same values and the
-    same replicates as ``create_performance_profile``, without its per-τ Python loop); arrays with NaNs use
-    the own stratified bootstrap, pooling the available runs.
+    ``create_performance_profile`` with ``use_score_distribution=True``). Every input takes one vectorised
+    path: a replicate is the prefix sums of the resample counts of all runs in score order (exact, see
+    :func:`_profile_counts_bootstrap`), computed for blocks of replicates at once. The
+    resamples are the ones the per-replicate loops draw: for a rectangular array rliable's
+    ``StratifiedBootstrap`` indices (``np.random.choice(n_runs, (n_runs, n_tasks))`` per replicate, here
+    from a ``RandomState`` seeded as :func:`seeded_global_numpy` would seed the global one), so profile
+    and band equal ``create_performance_profile``'s bit for bit; for an array with NaNs the own stratified
+    bootstrap's draws (:func:`_stratified_bootstrap`, pooling the available runs), so the band equals
+    that loop's.
 
     Args:
         score_dict: Algorithm name -> ``ndarray[n_runs, n_tasks]``, NaN for a missing run.
@@ -391,35 +506,31 @@ def performance_profile(
     if tau.ndim != 1 or tau.size == 0 or not np.all(np.isfinite(tau)):
         raise ValueError(f"taus must be a non-empty finite 1-D array; got shape {tau.shape}")
 
-    def profile(scores: FloatArray) -> FloatArray:
-        return np.mean(scores.reshape(-1)[:, None] > tau[None, :], axis=0)
-
-    def batched_profile(tasks: Sequence[FloatArray]) -> FloatArray:
-        pooled = np.concatenate(tasks, axis=1)
-        return np.mean(pooled[:, :, None] > tau[None, None, :], axis=1)
-
     out: dict[str, tuple[FloatArray, FloatArray, FloatArray]] = {}
     for algo, scores in arrays.items():
         algo_seed = _derive_seed(seed, "profile", algo)
+        tasks = _task_columns(scores)
+        pooled = np.concatenate(tasks)
+        point = np.mean(pooled[:, None] > tau[None, :], axis=0)
         if np.isnan(scores).any():
-            point, low, high = _stratified_bootstrap(
-                scores,
-                batched_profile,
-                reps=reps,
-                confidence=confidence,
-                rng=np.random.default_rng(algo_seed),
-                width=tau.size,
-            )
+            rng = np.random.default_rng(algo_seed)
+            # The block size of the loop this replaces, so the Generator's draws come in the same order.
+            block = max(1, _BLOCK_ELEMENTS // (tau.size * pooled.size))
+
+            def draw(b: int, tasks: Sequence[FloatArray] = tasks, rng: np.random.Generator = rng) -> list:
+                return [rng.integers(0, t.size, size=(b, t.size)) for t in tasks]
+
         else:
-            with seeded_global_numpy(algo_seed):
-                points, cis = library.get_interval_estimates(
-                    {algo: scores},
-                    profile,
-                    method="percentile",
-                    task_bootstrap=False,
-                    reps=int(reps),
-                    confidence_interval_size=confidence,
-                )
-            point, low, high = points[algo], cis[algo][0], cis[algo][1]
+            legacy = np.random.RandomState(algo_seed)
+            block = max(1, _CACHE_ELEMENTS // scores.size)
+
+            def draw(b: int, shape: tuple[int, int] = scores.shape, legacy: np.random.RandomState = legacy) -> list:
+                # rliable: indices[r, i, m] = run drawn for slot i of task m in replicate r.
+                idx = legacy.randint(0, shape[0], size=(b, *shape))
+                return [idx[:, :, m] for m in range(shape[1])]
+
+        low, high = _profile_counts_bootstrap(
+            tasks, tau, draw, reps=reps, block=block, confidence=confidence
+        )
         out[algo] = (np.asarray(point, dtype=np.float64), np.asarray(low), np.asarray(high))
     return out

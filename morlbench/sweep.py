@@ -14,9 +14,9 @@ A sweep file (``sweeps/*.toml``, parsed with :mod:`tomllib` only, never executed
     [run]                                # optional `morlbench run` options for every run
     eval_prefs = 100                     # eval_prefs eval_episodes eval_every curve_prefs
     eval_episodes = 2                    # curve_episodes checkpoint_every eval_width device
-                                         # ref_point
-    [set.capql]                          # `--set` overrides of one algorithm, every run of it
-    batch_size = 256
+                                         # ref_point eval_protocol (full | smoke)
+    [set.capql]                          # `--set` overrides of one algorithm, every run of it;
+    batch_size = 256                     # it must be one of the sweep's algorithms
 
     [[variant]]                          # extra runs of one algorithm with other --set values
     algo = "morl-fb"
@@ -61,7 +61,7 @@ _TOP_KEYS = ("name", "description", "algos", "exclude", "envs", "seeds", "budget
 _VARIANT_KEYS = ("algo", "label", "set", "envs", "seeds", "budget", "preset")
 _RUN_KEYS: dict[str, type] = {
     "eval_prefs": int, "eval_episodes": int, "eval_every": int, "curve_prefs": int, "curve_episodes": int,
-    "checkpoint_every": int, "eval_width": int, "device": str, "ref_point": list,
+    "checkpoint_every": int, "eval_width": int, "device": str, "ref_point": list, "eval_protocol": str,
 }
 #: Where the sweep command records what each sweep did, inside the results root (``iter_runs``
 #: skips folders starting with ``_``).
@@ -122,10 +122,32 @@ class Sweep:
             return names, True
         return [a for a in self.algos if a not in self.exclude], False
 
+    def algorithms(self) -> list[str]:
+        """Every algorithm the sweep runs: its selection (after ``exclude``) and its variants'."""
+        return list(dict.fromkeys([*self.selected_algos()[0], *(v.algo for v in self.variants)]))
+
+    def check_sets(self) -> None:
+        """Every ``[set.<name>]`` table names an algorithm the sweep runs (a typo is not ignored).
+
+        Raises:
+            SweepError: a table for an algorithm that is not selected, excluded, or misspelt.
+        """
+        algos = self.algorithms()
+        for name in self.sets:
+            if name not in algos:
+                listed = ", ".join(algos) or "none"
+                raise SweepError(f"{self.source}: [set.{name}] names no algorithm of this sweep"
+                                 f"{_closest(name, algos)} (its algorithms: {listed})")
+
     def expand_with_notes(self, results_root: str | Path = Path("runs")) -> tuple[list[Entry], list[str]]:
-        """Every run of the sweep, and a note per skipped (algorithm, env) pair."""
+        """Every run of the sweep, and a note per skipped (algorithm, env) pair.
+
+        Raises:
+            SweepError: a ``[set.<name>]`` table names no algorithm of the sweep.
+        """
         from morlbench.runner import RunRequest
 
+        self.check_sets()
         root = Path(results_root)
         run_opts = _run_options(self.run)
         entries: list[Entry] = []
@@ -566,7 +588,7 @@ def _describe(rec: results.RunRecord) -> tuple[str, str, str]:
     from morlbench import runner
 
     if runner.run_lock_held(rec.path):
-        return status, steps, "live"
+        return status, steps, runner.live_note(m)
     return status, steps, "stale: no live process; re-run to resume"
 
 

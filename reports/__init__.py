@@ -1,8 +1,8 @@
 """Reports from the results store: tidy per-run metrics, tables (CSV / Markdown / LaTeX) and plots.
 
 Everything here is computed from ``manifest.json``, ``returns.parquet`` and ``train_log.parquet`` only
-(STYLE principle 9); this package imports ``morlbench.results``, ``morlbench.metrics``, ``morlbench.stats``,
-numpy, pandas and matplotlib, never torch, the core, the algorithms or the envs. The entry point is
-:func:`morlbench.reports.build.build_report`; submodules are imported on demand so that
-``import morlbench.reports`` stays cheap.
+(the store is the only contract between training and reporting); this package imports
+``morlbench.results``, ``morlbench.metrics``, ``morlbench.stats``, numpy, pandas and matplotlib, never
+torch, the core, the algorithms or the envs. The entry point is :func:`morlbench.reports.build.build_report`;
+submodules are imported on demand so that ``import morlbench.reports`` stays cheap.
 """

@@ -3,13 +3,14 @@
 Output layout (``out_dir``)::
 
     README.md               summary, every table in Markdown, excluded runs, notes, file index
+    index.html              every table and figure on one page (no network: inline style, relative images)
     report_manifest.json    reps, bootstrap seed, runs included / excluded, files (the only timestamp)
     tables/metrics.{csv,md,tex}     per env × algorithm: UT, HV, ED(·, morl-fb), CVaR@0.1, EUM, cardinality,
                                     IGD and MUL (known front), sparsity; CSV long and raw, also normalised UT
     tables/ed_matrix.{csv,md,tex}   pairwise ED(A, B) per env
     tables/aggregate.{csv,md,tex}   normalised UT IQM / median / mean, 95% stratified-bootstrap CIs
     tables/poi.{csv,md,tex}         probability of improvement on normalised UT, with CIs
-    tables/runtime.{csv,md,tex}     wall-clock and throughput per (env, algorithm)
+    tables/runtime.{csv,md,tex}     budget, env steps, internal eval steps, wall-clock, throughput per row
     tables/runs.csv                 every run: status, reason, per-run metrics
     tables/envs.csv                 per env: reference point (and whether derived), scales, data sources
     tables/profiles.csv             performance profiles of normalised UT (fraction of runs > τ, 95% CI)
@@ -18,6 +19,10 @@ Output layout (``out_dir``)::
     plots/aggregate.{png,pdf}       interval estimates
     plots/profiles.{png,pdf}        performance profiles (score distributions) with bootstrap bands
     plots/poi.{png,pdf}             probability-of-improvement matrix
+
+Only complete runs are reported; every other run is listed as excluded and neither defines a configuration
+nor creates an env (see :mod:`morlbench.reports.load`). Rows of a non-full evaluation protocol are labelled
+``algo [smoke]`` / ``algo [custom]``; the aggregate pools one protocol only.
 
 Tables are byte-identical across builds of the same store (sorted envs and labels, fixed number formats,
 bootstrap seeded, no timestamps). Files listed by a previous build's manifest and not written again are
@@ -41,7 +46,7 @@ import pandas as pd
 from morlbench import results
 from morlbench.reports import load
 from morlbench.reports.load import EnvInfo, Store
-from morlbench.reports.tables import Column, Interval, Stat, Table, seed_stat
+from morlbench.reports.tables import SINGLE_RUN, Column, Interval, Stat, Table, seed_stat
 
 FORMATS = ("csv", "md", "tex")
 CONFIDENCE = 0.95
@@ -141,7 +146,9 @@ def _exclusion_note(label: str, excluded: Mapping[int, str]) -> str:
 
 
 def _ed_base(env: EnvInfo) -> str | None:
-    return load.BASE_ALGO if load.BASE_ALGO in env.labels else None
+    """The row of the ED base algorithm, when the env has exactly one."""
+    bases = [label for label in env.labels if load.algo_of(label) == load.BASE_ALGO]
+    return bases[0] if len(bases) == 1 else None
 
 
 def _fmt_vec(vec: np.ndarray | None) -> str:
@@ -160,21 +167,75 @@ def _metric_keys(env: EnvInfo) -> list[str]:
     return [*keys, "sparsity"]
 
 
-def _metric_columns(env: EnvInfo, keys: Sequence[str]) -> list[Column]:
+#: Metrics whose display factor follows the data (UT and HV start from the paper's factor).
+_SCALED = ("ut", "hv", "cvar", "eum", "igd", "mul", "sparsity")
+
+
+def _metric_scales(env: EnvInfo, run_m: _Metrics, keys: Sequence[str]) -> dict[str, int]:
+    """Display power of ten per metric column, chosen from the column's cell means (:func:`choose_scale`)."""
+    from morlbench.reports.tables import choose_scale
+
+    preferred = {"ut": env.ut_scale, "hv": env.hv_scale}
+    out = {}
+    for key in keys:
+        if key not in _SCALED:
+            continue
+        means = [run_m.stat((env.name, label, key), env.seeds).mean for label in env.labels]
+        out[key] = choose_scale(means, preferred.get(key, 0))
+    return out
+
+
+def _metric_columns(env: EnvInfo, keys: Sequence[str], scales: Mapping[str, int]) -> list[Column]:
     base = _ed_base(env)
     cols = [Column("Algorithm", align="l")]
     for key in keys:
-        if key == "ut":
-            cols.append(Column("UT", scale=env.ut_scale))
-        elif key == "hv":
-            cols.append(Column("HV", scale=env.hv_scale, mark="†" if env.ref_derived else ""))
-        elif key == "ed":
+        scale = scales.get(key, 0)
+        if key == "ed":
             cols.append(Column(f"ED(·, {base})" if base else "ED (no base)"))
-        elif key == "sparsity":
-            cols.append(Column("Sparsity", mark="†" if env.ref_derived else ""))
+        elif key in ("hv", "sparsity"):
+            cols.append(Column(METRIC_NAMES[key], scale=scale, mark="†" if env.ref_derived else ""))
         else:
-            cols.append(Column(METRIC_NAMES[key]))
+            cols.append(Column(METRIC_NAMES[key], scale=scale))
     return cols
+
+
+def _scale_notes(env: EnvInfo, scales: Mapping[str, int]) -> list[str]:
+    from morlbench.reports.tables import times_ten
+
+    paper = {"ut": env.ut_scale, "hv": env.hv_scale}
+    parts = []
+    for key, k in scales.items():
+        if k == 0 and not paper.get(key):
+            continue
+        name = METRIC_NAMES[key]
+        if key in paper and k == paper[key]:
+            parts.append(f"{name} {times_ten(k)} (the paper's factor)")
+        elif paper.get(key):
+            shown = f"{name} {times_ten(k)}" if k else f"{name} unscaled"
+            parts.append(f"{shown} (chosen from the data; the paper's tables use {times_ten(paper[key])})")
+        else:
+            parts.append(f"{name} {times_ten(k)} (chosen from the data)")
+    if not parts:
+        return []
+    return ["Display factors: " + "; ".join(parts) + ". The CSV holds raw values."]
+
+
+def _protocol_note(store: Store, env: EnvInfo, label: str) -> str:
+    """What the evaluation of a non-full-protocol row was, from its runs' manifests ('' for full rows)."""
+    protocol = load.protocol_of_label(label)
+    if protocol == load.FULL:
+        return ""
+    shapes = set()
+    for run in store.runs_of(env.name, label):
+        ev = (run.manifest or {}).get("eval") or {}
+        cap = ev.get("max_episode_steps")
+        shape = f"{ev.get('prefs')} λ × {ev.get('episodes')} episode(s)"
+        shapes.add(shape + (f", episodes capped at {cap} steps" if cap else ""))
+    what = "; ".join(sorted(shapes)) or "unknown"
+    return (
+        f"{label}: {protocol} evaluation protocol ({what}), not the full protocol (500 λ × 5 episodes): "
+        "its numbers are not comparable with full-protocol rows and never pooled with them."
+    )
 
 
 def _ed_stat(ed: _Metrics, env: EnvInfo, a: str, b: str) -> Stat:
@@ -182,15 +243,13 @@ def _ed_stat(ed: _Metrics, env: EnvInfo, a: str, b: str) -> Stat:
 
 
 def _metric_notes(
-    store: Store, env: EnvInfo, run_m: _Metrics, ed: _Metrics, keys: Sequence[str]
+    store: Store, env: EnvInfo, run_m: _Metrics, ed: _Metrics, keys: Sequence[str], scales: Mapping[str, int]
 ) -> list[str]:
     notes = [
         "Cells: mean ± std over seeds (ddof 1) of per-run values (each metric per evaluation episode, "
         "then averaged); (n/N; −sK): n of the env's N seeds included, seed K excluded (reasons below)."
     ]
-    scaled = [f"{name} ×10^{k}" for name, k in (("UT", env.ut_scale), ("HV", env.hv_scale)) if k]
-    if scaled:
-        notes.append(f"{' and '.join(scaled)} as in the paper's tables; the CSV holds raw values.")
+    notes += _scale_notes(env, scales)
     mark = "† " if env.ref_derived else ""
     notes.append(f"{mark}HV reference point {_fmt_vec(env.ref)}: {env.ref_source}.")
     base = _ed_base(env)
@@ -211,6 +270,7 @@ def _metric_notes(
     if env.known_front is not None:
         notes.append(f"IGD and MUL against the known front ({len(env.known_front)} points); lower is better.")
     notes.append("Sparsity is secondary (a one-point front scores 0) and never used to rank.")
+    notes += [note for label in env.labels if (note := _protocol_note(store, env, label))]
     for label in env.labels:
         excluded = _exclusions(store, env, label)
         if excluded:
@@ -225,6 +285,7 @@ def _metric_notes(
 def metrics_table(store: Store, env: EnvInfo, run_m: _Metrics, ed: _Metrics) -> Table:
     """The paper-style per-env table."""
     keys = _metric_keys(env)
+    scales = _metric_scales(env, run_m, keys)
     base = _ed_base(env)
     rows = []
     for label in env.labels:
@@ -237,9 +298,9 @@ def metrics_table(store: Store, env: EnvInfo, run_m: _Metrics, ed: _Metrics) -> 
         rows.append(row)
     return Table(
         f"{env.name}: final evaluation",
-        _metric_columns(env, keys),
+        _metric_columns(env, keys, scales),
         rows,
-        _metric_notes(store, env, run_m, ed, keys),
+        _metric_notes(store, env, run_m, ed, keys, scales),
         label=f"tab:morlbench-{env.name}",
     )
 
@@ -338,10 +399,16 @@ class _Aggregate:
     scores: dict[str, np.ndarray]
     runs: dict[str, list[int]]
     notes: list[str]
+    protocol: str = load.FULL
     estimates: dict[str, dict[str, tuple[float, float, float]]] | None = None
     poi: dict[tuple[str, str], tuple[float, float, float]] | None = None
     taus: np.ndarray | None = None
     profiles: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None
+
+    @property
+    def single_run(self) -> set[str]:
+        """Labels with a single run on some task: their intervals miss that task's seed variation."""
+        return {label for label in self.labels if min(self.runs[label]) == 1}
 
 
 def _gap_warning(norm: Mapping[str, Any]) -> str:
@@ -362,15 +429,54 @@ def _gap_warning(norm: Mapping[str, Any]) -> str:
     )
 
 
+def _aggregate_protocol(store: Store, run_m: _Metrics, notes: list[str]) -> str:
+    """The one evaluation protocol the aggregate pools: full if any row has it, else smoke, else custom."""
+    present = {
+        load.protocol_of_label(label)
+        for (_, label, metric), vals in run_m.values.items()
+        if metric == "nu" and any(math.isfinite(v) for v in vals.values())
+    }
+    chosen = next((p for p in load.PROTOCOLS if p in present), load.FULL)
+    others = sorted(present - {chosen})
+    if others:
+        notes.append(
+            f"Rows of the {', '.join(others)} evaluation protocol are left out of the aggregate, the "
+            f"probability of improvement and the profiles: only {chosen}-protocol runs are pooled and compared."
+        )
+    if chosen != load.FULL:
+        notes.append(
+            f"Every row of the aggregate used the {chosen} evaluation protocol, not the full protocol (500 λ × "
+            "5 episodes): these numbers are not comparable with full-protocol results."
+        )
+    return chosen
+
+
 def _score_dict(store: Store, run_m: _Metrics) -> _Aggregate:
-    """Normalised-UT score matrices ``ndarray[seeds, tasks]`` (NaN = no included run) per label."""
+    """Normalised-UT score matrices ``ndarray[seeds, tasks]`` (NaN = no included run) per label.
+
+    Only rows of one evaluation protocol enter (:func:`_aggregate_protocol`); the tasks are the envs with
+    normalisation data and an included run of that protocol.
+    """
     notes: list[str] = []
-    tasks = [e.name for e in store.envs.values() if e.normalisation is not None]
+    protocol = _aggregate_protocol(store, run_m, notes)
+
+    def of_protocol(label: str) -> bool:
+        return load.protocol_of_label(label) == protocol
+
+    with_norm = [e for e in store.envs.values() if e.normalisation is not None]
+    tasks = [
+        e.name
+        for e in with_norm
+        if any(of_protocol(lb) and run_m.values.get((e.name, lb, "nu")) for lb in e.labels)
+    ]
     left_out = [e.name for e in store.envs.values() if e.normalisation is None]
     if left_out:
         notes.append(
             "Left out of the aggregate (no normalisation data in env_data): " + ", ".join(left_out) + "."
         )
+    other = [e.name for e in with_norm if e.name not in tasks]
+    if other:
+        notes.append(f"Left out of the aggregate (no included {protocol}-protocol run): {', '.join(other)}.")
     for name in tasks:
         norm = store.envs[name].normalisation or {}
         warning = _gap_warning(norm)
@@ -384,9 +490,9 @@ def _score_dict(store: Store, run_m: _Metrics) -> _Aggregate:
     scores: dict[str, np.ndarray] = {}
     runs: dict[str, list[int]] = {}
     if not tasks:
-        return _Aggregate(tasks, labels, scores, runs, notes)
+        return _Aggregate(tasks, labels, scores, runs, notes, protocol)
     all_labels = sorted({lb for e in store.envs.values() for lb in e.labels}, key=load.label_sort_key)
-    for label in all_labels:
+    for label in filter(of_protocol, all_labels):
         per_task = [
             {s: v for s, v in run_m.values.get((t, label, "nu"), {}).items() if math.isfinite(v)}
             for t in tasks
@@ -406,7 +512,7 @@ def _score_dict(store: Store, run_m: _Metrics) -> _Aggregate:
         labels.append(label)
         scores[label] = matrix
         runs[label] = [len(vals) for vals in per_task]
-    return _Aggregate(tasks, labels, scores, runs, notes)
+    return _Aggregate(tasks, labels, scores, runs, notes, protocol)
 
 
 def compute_aggregate(store: Store, run_m: _Metrics, *, reps: int, seed: int) -> _Aggregate:
@@ -461,6 +567,21 @@ def _aggregate_status(agg: _Aggregate) -> str | None:
     return None
 
 
+def _single_run_note(agg: _Aggregate) -> list[str]:
+    if not agg.single_run:
+        return []
+    return [
+        f"{SINGLE_RUN} {', '.join(sorted(agg.single_run, key=load.label_sort_key))}: a single run on some task, "
+        "so the bootstrap cannot see that task's seed-to-seed variation (with one run on every task the "
+        "interval has zero width). Run more seeds before reading these intervals."
+    ]
+
+
+def _runs_text(runs: Sequence[int]) -> str:
+    """``5`` when every task has 5 runs, else the per-task counts ``3+5+5``."""
+    return str(runs[0]) if len(set(runs)) == 1 else "+".join(str(n) for n in runs)
+
+
 def aggregate_tables(agg: _Aggregate, *, reps: int, seed: int) -> tuple[Table, str, Table, str]:
     from morlbench.reports.tables import write_csv
 
@@ -472,31 +593,37 @@ def aggregate_tables(agg: _Aggregate, *, reps: int, seed: int) -> tuple[Table, s
     cols = [
         Column("Algorithm", align="l"),
         *(Column(_AGG_NAMES[m]) for m in _AGGREGATES),
-        Column("runs per task", align="l"),
+        Column("runs per task"),
     ]
     rows, records = [], []
     if agg.estimates is not None:
         for label in agg.labels:
             runs = "+".join(str(n) for n in agg.runs[label])
-            ivs = [Interval(*agg.estimates[m][label]) for m in _AGGREGATES]
-            rows.append([label, *ivs, runs])
+            flag = SINGLE_RUN if label in agg.single_run else ""
+            ivs = [Interval(*agg.estimates[m][label], flag=flag) for m in _AGGREGATES]
+            rows.append([label, *ivs, _runs_text(agg.runs[label])])
+            single = sum(1 for n in agg.runs[label] if n == 1)
             for m, iv in zip(_AGGREGATES, ivs, strict=True):
-                records.append([m, label, iv.point, iv.low, iv.high, runs, len(agg.tasks)])
-    notes = ([status] if status else []) + common + agg.notes
+                records.append([m, label, iv.point, iv.low, iv.high, runs, len(agg.tasks), single])
+    notes = ([status] if status else []) + common + _single_run_note(agg) + agg.notes
+    protocol = "" if agg.protocol == load.FULL else f", {agg.protocol} evaluation protocol"
     agg_table = Table(
-        "Normalised UT across envs (0 = random policy, 100 = topline)",
+        f"Normalised UT across envs (0 = random policy, 100 = topline){protocol}",
         cols,
         rows,
         notes,
         label="tab:morlbench-aggregate",
     )
-    agg_csv = write_csv(["metric", "algo", "point", "low", "high", "runs_per_task", "tasks"], records)
+    agg_csv = write_csv(
+        ["metric", "algo", "point", "low", "high", "runs_per_task", "tasks", "single_run_tasks"], records
+    )
     poi_cols = [Column("P(row > col)", align="l")] + [Column(b) for b in agg.labels]
     poi_rows, poi_records = [], []
     for x in agg.labels:
         row: list[Any] = [x]
         for y in agg.labels:
-            value = None if agg.poi is None or x == y else Interval(*agg.poi[(x, y)])
+            flag = SINGLE_RUN if {x, y} & agg.single_run else ""
+            value = None if agg.poi is None or x == y else Interval(*agg.poi[(x, y)], flag=flag)
             row.append(value)
             if value is not None:
                 poi_records.append([x, y, value.point, value.low, value.high])
@@ -509,9 +636,14 @@ def aggregate_tables(agg: _Aggregate, *, reps: int, seed: int) -> tuple[Table, s
             "tasks; independent stratified bootstrap of X's and Y's runs."
         ]
         + common
+        + _single_run_note(agg)
     )
     poi_table = Table(
-        "Probability of improvement (normalised UT)", poi_cols, poi_rows, poi_notes, label="tab:morlbench-poi"
+        f"Probability of improvement (normalised UT){protocol}",
+        poi_cols,
+        poi_rows,
+        poi_notes,
+        label="tab:morlbench-poi",
     )
     poi_csv = write_csv(["algo_x", "algo_y", "point", "low", "high"], poi_records)
     return agg_table, agg_csv, poi_table, poi_csv
@@ -532,22 +664,34 @@ def _mean_of(manifests: Sequence[dict[str, Any]], getter: Any) -> float | None:
     return float(np.mean(vals)) if vals else None
 
 
+#: Runtime columns: display name, CSV key, getter, whole numbers.
 _RUNTIME = (
-    ("train s", "train_s", lambda m: m["timings"]["train_s"]),
-    ("s / 100k steps", "train_s_per_100k_steps", lambda m: m["timings"]["train_s_per_100k_steps"]),
-    ("env steps / s", "env_steps_per_s", lambda m: m["env_steps"] / m["timings"]["train_s"]),
-    ("env steps", "env_steps", lambda m: m["env_steps"]),
-    ("updates", "updates", lambda m: m["updates"]),
-    ("eval s", "eval_s", lambda m: m["timings"]["eval_s"]),
-    ("internal eval steps", "internal_eval_steps", lambda m: m["internal_eval_steps"]),
+    ("env steps", "env_steps", lambda m: m["env_steps"], True),
+    ("internal eval steps", "internal_eval_steps", lambda m: m["internal_eval_steps"], True),
+    ("updates", "updates", lambda m: m["updates"], True),
+    ("train s", "train_s", lambda m: m["timings"]["train_s"], False),
+    ("s / 100k steps", "train_s_per_100k_steps", lambda m: m["timings"]["train_s_per_100k_steps"], False),
+    ("env steps / s", "env_steps_per_s", lambda m: m["env_steps"] / m["timings"]["train_s"], False),
+    ("eval s", "eval_s", lambda m: m["timings"]["eval_s"], False),
 )
+
+
+def _budget_text(manifests: Sequence[dict[str, Any]]) -> str:
+    """The rows' budget names with their step counts: ``cpu (200000)``."""
+    names = sorted({f"{m.get('budget')} ({m.get('total_steps')})" for m in manifests})
+    return ", ".join(names)
 
 
 def runtime_table(store: Store) -> tuple[Table, str]:
     from morlbench.reports.tables import write_csv
 
-    cols = [Column("Env", align="l"), Column("Algorithm", align="l"), Column("seeds", align="l")]
-    cols += [Column(name) for name, _, _ in _RUNTIME] + [
+    cols = [
+        Column("Env", align="l"),
+        Column("Algorithm", align="l"),
+        Column("seeds", align="l"),
+        Column("budget", align="l"),
+    ]
+    cols += [Column(name, integer=integer) for name, _, _, integer in _RUNTIME] + [
         Column("host", align="l"),
         Column("device", align="l"),
     ]
@@ -555,17 +699,21 @@ def runtime_table(store: Store) -> tuple[Table, str]:
     for env in store.envs.values():
         for label in env.labels:
             manifests = [r.manifest for r in store.runs_of(env.name, label) if r.included and r.manifest]
-            means = [_mean_of(manifests, get) for _, _, get in _RUNTIME]
+            means = [_mean_of(manifests, get) for _, _, get, _ in _RUNTIME]
             hosts = ", ".join(sorted({str(m.get("host")) for m in manifests}))
             devices = ", ".join(sorted({str(m.get("device")) for m in manifests}))
+            budget = _budget_text(manifests)
             seeds = f"{len(manifests)}/{len(env.seeds)}"
-            rows.append([env.name, label, seeds, *means, hosts or None, devices or None])
-            records.append([env.name, label, len(manifests), len(env.seeds), *means, hosts, devices])
+            rows.append([env.name, label, seeds, budget or None, *means, hosts or None, devices or None])
+            records.append([env.name, label, len(manifests), len(env.seeds), budget, *means, hosts, devices])
     notes = [
         "Means over the included runs of each row (complete runs only). Wall-clock is comparable only "
-        "between runs on the same hardware; env steps / s = env steps / train s."
+        "between runs on the same hardware; env steps / s = env steps / train s.",
+        "budget: the budget name with its env steps; env steps count every step of every training env, the "
+        "budget. Internal eval steps: env steps of the algorithm's own selection or evaluation rollouts, "
+        "outside the budget (0 for algorithms that make none).",
     ]
-    header = ["env", "algo", "n", "N", *(key for _, key, _ in _RUNTIME), "hosts", "devices"]
+    header = ["env", "algo", "n", "N", "budget", *(key for _, key, _, _ in _RUNTIME), "hosts", "devices"]
     return Table("Wall-clock and throughput", cols, rows, notes, label="tab:morlbench-runtime"), write_csv(
         header, records
     )
@@ -672,24 +820,32 @@ def _excluded_table(store: Store) -> Table:
 # ---------------------------------------------------------------------------- plots
 
 
-def _plots(store: Store, curves: pd.DataFrame, agg: _Aggregate | None, out: _Output) -> list[str]:
+def _plots(
+    store: Store, curves: pd.DataFrame, agg: _Aggregate | None, out: _Output
+) -> tuple[list[str], dict[str, str]]:
+    """Writes the figures; returns notes and ``{figure key: PNG path}`` (keys ``front:<env>``,
+    ``curves:<env>``, ``aggregate``, ``profiles``, ``poi``)."""
     from morlbench import metrics
     from morlbench.reports import plots
 
-    notes = []
+    notes: list[str] = []
+    figures: dict[str, str] = {}
     all_labels = sorted({lb for e in store.envs.values() for lb in e.labels}, key=load.label_sort_key)
-    palette = plots.colours(all_labels)
+    palette = plots.styles(all_labels)
     formats = plots.FORMATS
 
-    def save(fig: Any, stem: str) -> None:
+    def save(fig: Any, stem: str, key: str) -> None:
         for path in plots.save_figure(fig, out.out_dir / "plots" / stem, formats):
-            out.files.append(path.relative_to(out.out_dir).as_posix())
+            rel = path.relative_to(out.out_dir).as_posix()
+            out.files.append(rel)
+            if rel.endswith(".png"):
+                figures[key] = rel
 
+    by_env: dict[str, dict[str, list[load.RunData]]] = defaultdict(lambda: defaultdict(list))
+    for (name, label, _), run in store.data.items():
+        by_env[name][label].append(run)
     for env in store.envs.values():
-        runs = {
-            lb: [d for (e, l2, _), d in store.data.items() if e == env.name and l2 == lb] for lb in env.labels
-        }
-        runs = {lb: rs for lb, rs in runs.items() if rs}
+        runs = {lb: by_env[env.name][lb] for lb in env.labels if by_env[env.name].get(lb)}
         if env.reward_dim < 2 or not runs:
             notes.append(f"{env.name}: no front plot ({env.reward_dim} objective(s) or no included run).")
         else:
@@ -697,15 +853,20 @@ def _plots(store: Store, curves: pd.DataFrame, agg: _Aggregate | None, out: _Out
                 lb: np.concatenate([r.returns.reshape(-1, env.reward_dim) for r in rs])
                 for lb, rs in runs.items()
             }
+            # The front of all a row's returns is the front of its episodes' fronts (a point dominated in
+            # its episode is dominated overall); those are the fronts the metrics computed (cached).
             fronts = {
                 lb: metrics.non_dominated(
-                    np.concatenate([metrics.non_dominated(r.returns.reshape(-1, env.reward_dim)) for r in rs])
+                    np.concatenate(
+                        [metrics.non_dominated(r.returns[:, i, :]) for r in rs for i in range(r.returns.shape[1])]
+                    )
                 )
                 for lb, rs in runs.items()
             }
             save(
                 plots.front_figure(env.name, env.objectives, points, fronts, palette, env.known_front),
                 f"front_{env.name}",
+                f"front:{env.name}",
             )
         env_curves = curves[curves["env"] == env.name]
         if env_curves.empty:
@@ -714,14 +875,24 @@ def _plots(store: Store, curves: pd.DataFrame, agg: _Aggregate | None, out: _Out
             save(
                 plots.curves_figure(env.name, env_curves, palette, {"ut": env.ut_scale, "hv": env.hv_scale}),
                 f"curves_{env.name}",
+                f"curves:{env.name}",
             )
-    if agg is not None and agg.estimates is not None:
-        save(plots.interval_figure(agg.estimates, palette), "aggregate")
-    if agg is not None and agg.profiles is not None and agg.taus is not None:
-        save(plots.profile_figure(agg.taus, agg.profiles, palette), "profiles")
-    if agg is not None and agg.poi is not None:
-        save(plots.poi_figure(agg.poi, agg.labels), "poi")
-    return notes
+    if agg is None:
+        return notes, figures
+    protocol = "" if agg.protocol == load.FULL else f" ({agg.protocol} evaluation protocol)"
+    flagged = agg.single_run
+    if agg.estimates is not None:
+        title = (
+            f"Normalised UT across {len(agg.tasks)} env(s){protocol}: point estimates and "
+            f"{int(CONFIDENCE * 100)}% stratified-bootstrap intervals"
+        )
+        save(plots.interval_figure(agg.estimates, palette, flagged=flagged, title=title), "aggregate", "aggregate")
+    if agg.profiles is not None and agg.taus is not None:
+        save(plots.profile_figure(agg.taus, agg.profiles, palette, flagged=flagged), "profiles", "profiles")
+    if agg.poi is not None:
+        title = f"Probability of improvement P(X > Y), normalised UT{protocol}"
+        save(plots.poi_figure(agg.poi, agg.labels, flagged=flagged, title=title), "poi", "poi")
+    return notes, figures
 
 
 # ---------------------------------------------------------------------------- build
@@ -755,6 +926,22 @@ def _summary_lines(store: Store, *, reps: int, seed: int) -> list[str]:
     ]
     if store.filtered_out:
         lines.append(f"{store.filtered_out} runs of other budgets were skipped (--budget {store.budget}).")
+    unfinished = sum(1 for r in store.excluded() if r.status not in (load.INCLUDED, "corrupt"))
+    if unfinished:
+        lines.append(
+            f"{unfinished} runs are not complete (running, interrupted, failed or diverged): listed as excluded, "
+            "in no table cell."
+        )
+    protocols: dict[str, int] = defaultdict(int)
+    for r in store.runs:
+        if r.included and r.manifest is not None:
+            protocols[load.protocol_of(r.manifest)] += 1
+    if set(protocols) - {load.FULL}:
+        counts = ", ".join(f"{n} {p}" for p, n in sorted(protocols.items()))
+        lines.append(
+            f"Evaluation protocols of the included runs: {counts}. Rows of a non-full protocol are labelled "
+            "`algo [smoke]` / `algo [custom]` and never pooled with full-protocol rows."
+        )
     if store.unattributed:
         lines.append(f"{len(store.unattributed)} runs could not be attributed to a row (see below).")
     if store.allow_mixed:
@@ -874,22 +1061,45 @@ def build_report(
         if "csv" in fmts:
             out.text("tables/runs.csv", runs_csv(store, _Metrics({}, {})))
         readme = markdown_document("morlbench report", tables, intro + body)
-        return _finish(out, store, readme, notes, reps=reps, seed=seed, plots=plots, empty=True)
+        sections = _html_sections(store, _Tables([], [], excluded=tables[0] if tables else None), {}, notes)
+        return _finish(
+            out, store, readme, notes, sections, intro + body, reps=reps, seed=seed, plots=plots, empty=True
+        )
     run_m = _Metrics.of(load.run_metric_frame(store), ("env", "label", "metric"))
     ed = _Metrics.of(load.ed_frame(store), ("env", "a", "b"))
     agg = compute_aggregate(store, run_m, reps=reps, seed=seed)
-    readme_tables = _write_tables(out, store, run_m, ed, agg, reps=reps, seed=seed)
+    tabs = _write_tables(out, store, run_m, ed, agg, reps=reps, seed=seed)
+    figures: dict[str, str] = {}
     if plots:
-        notes += _plots(store, load.curve_frame(store), agg, out)
+        plot_notes, figures = _plots(store, load.curve_frame(store), agg, out)
+        notes += plot_notes
     from morlbench.reports.tables import markdown_document
 
-    readme = markdown_document("morlbench report", readme_tables, intro)
-    return _finish(out, store, readme, notes, reps=reps, seed=seed, plots=plots, empty=False)
+    readme = markdown_document("morlbench report", tabs.readme(), intro)
+    sections = _html_sections(store, tabs, figures, notes)
+    return _finish(out, store, readme, notes, sections, intro, reps=reps, seed=seed, plots=plots, empty=False)
+
+
+@dataclass(slots=True)
+class _Tables:
+    """The display tables of a build, by kind (per-env lists in env order)."""
+
+    per_env: list[Table]
+    ed: list[Table]
+    aggregate: Table | None = None
+    poi: Table | None = None
+    runtime: Table | None = None
+    excluded: Table | None = None
+
+    def readme(self) -> list[Table]:
+        """Every table, in README order."""
+        rest = [self.aggregate, self.poi, self.runtime, self.excluded]
+        return [*self.per_env, *self.ed, *(t for t in rest if t is not None and (t is not self.excluded or t.rows))]
 
 
 def _write_tables(
     out: _Output, store: Store, run_m: _Metrics, ed: _Metrics, agg: _Aggregate, *, reps: int, seed: int
-) -> list[Table]:
+) -> _Tables:
     from morlbench.reports.tables import latex_document, markdown_document
 
     per_env = [metrics_table(store, env, run_m, ed) for env in store.envs.values()]
@@ -911,8 +1121,40 @@ def _write_tables(
         profile = profile_csv(agg)
         if profile is not None:
             out.text("tables/profiles.csv", profile)
-    excluded = _excluded_table(store)
-    return [*per_env, *ed_tabs, agg_tab, poi_tab, run_tab, *([excluded] if excluded.rows else [])]
+    return _Tables(per_env, ed_tabs, agg_tab, poi_tab, run_tab, _excluded_table(store))
+
+
+def _html_sections(store: Store, tabs: _Tables, figures: Mapping[str, str], notes: Sequence[str]) -> list[Any]:
+    """The page sections of ``index.html``: per env its tables and figures, then the aggregate, the POI, the
+    runtime, the excluded runs and the notes."""
+    from morlbench.reports.html import Section, slug
+
+    sections = []
+    for k, env in enumerate(store.envs.values()):
+        figs = [
+            (caption, figures[key])
+            for caption, key in (
+                (f"{env.name}: final-evaluation returns and fronts", f"front:{env.name}"),
+                (f"{env.name}: learning curves", f"curves:{env.name}"),
+            )
+            if key in figures
+        ]
+        env_tables = [tabs.per_env[k], *([tabs.ed[k]] if k < len(tabs.ed) else [])]
+        sections.append(Section(f"env-{slug(env.name)}", f"{env.name}", env_tables, figs))
+    if tabs.aggregate is not None:
+        figs = [(c, figures[key]) for c, key in (("Aggregate interval estimates", "aggregate"),
+                                                   ("Performance profiles", "profiles")) if key in figures]
+        sections.append(Section("aggregate", "Aggregate normalised UT", [tabs.aggregate], figs))
+    if tabs.poi is not None:
+        figs = [("Probability-of-improvement matrix", figures["poi"])] if "poi" in figures else []
+        sections.append(Section("poi", "Probability of improvement", [tabs.poi], figs))
+    if tabs.runtime is not None:
+        sections.append(Section("runtime", "Wall-clock and throughput", [tabs.runtime]))
+    if tabs.excluded is not None and tabs.excluded.rows:
+        sections.append(Section("excluded", "Excluded runs", [tabs.excluded]))
+    if notes:
+        sections.append(Section("notes", "Notes", text=list(notes)))
+    return sections
 
 
 def _finish(
@@ -920,12 +1162,19 @@ def _finish(
     store: Store,
     readme: str,
     notes: list[str],
+    sections: Sequence[Any],
+    intro: Sequence[str],
     *,
     reps: int,
     seed: int,
     plots: bool,
     empty: bool,
 ) -> ReportSummary:
+    from morlbench.reports import html
+
+    listed = [*out.files, html.INDEX, "README.md", MANIFEST]
+    results.atomic_write_text(out.out_dir / html.INDEX, html.page("morlbench report", intro, sections, listed))
+    out.files.append(html.INDEX)
     if notes:
         readme += "\n## Notes\n\n" + "".join(f"- {n}\n" for n in notes)
     readme += "\n## Files\n\n" + "".join(f"- `{f}`\n" for f in [*out.files, MANIFEST])

@@ -2,12 +2,17 @@
 
 A run counts only when its manifest says ``complete`` and its return table holds a full, finite final
 evaluation; every other run (failed, diverged, interrupted, running, corrupt) is kept as a :class:`RunInfo`
-with the reason, so the tables can list it instead of dropping it silently (evaluation.md §4).
+with the reason, so the tables can list it instead of dropping it silently (docs/metrics.md).
 
 Rows of a report are *labels*: the algorithm name, or ``algo@<config-hash>`` when runs of one (env, algo)
-with different config hashes, budgets or Λ hashes are reported side by side (``allow_mixed``); without
-``allow_mixed`` such stores are refused (:class:`MixedRunsError`). Label order: alphabetical, with the
-``random`` baseline last.
+with different config hashes, budgets, Λ hashes or evaluation protocols are reported side by side
+(``allow_mixed``); without ``allow_mixed`` such stores are refused (:class:`MixedRunsError`). Only complete
+runs define a row's configuration: a run that is not complete (running, interrupted, failed, diverged)
+joins the row of its configuration, or a row of its own when its (env, algo) has no complete run, and is
+otherwise listed as unattributed; it never makes a store "mixed" and never creates an env (an env with
+no included run is no task of the aggregate). Runs of a non-full evaluation protocol (``eval.protocol``
+``smoke`` or ``custom`` in the manifest) carry it in their label, ``capql [smoke]``, so they are never
+pooled with full-protocol runs. Label order: alphabetical, with the ``random`` baseline last.
 
 Every metric of a run is computed once here (:func:`run_metric_frame`) and only aggregated afterwards.
 """
@@ -43,9 +48,36 @@ class MixedRunsError(ValueError):
     """Runs of one (env, algo) differ in config hash, budget or Λ hash and pooling them was not allowed."""
 
 
+#: Evaluation protocols a manifest's ``eval.protocol`` names; ``full`` is the benchmark's 500 λ × 5 episodes.
+PROTOCOLS = ("full", "smoke", "custom")
+FULL = "full"
+
+
 def algo_of(label: str) -> str:
-    """The algorithm of a row label (``capql@ab12`` -> ``capql``)."""
-    return label.split("@", 1)[0]
+    """The algorithm of a row label (``capql@ab12 [smoke]`` -> ``capql``)."""
+    return label.split(" [", 1)[0].split("@", 1)[0]
+
+
+def protocol_of_label(label: str) -> str:
+    """The evaluation protocol of a row label (``capql [smoke]`` -> ``smoke``; no suffix: ``full``)."""
+    if label.endswith("]") and " [" in label:
+        return label.rsplit(" [", 1)[1][:-1]
+    return FULL
+
+
+def protocol_of(manifest: dict[str, Any]) -> str:
+    """A run's evaluation protocol: ``eval.protocol``; for manifests without it (runs stored before the key
+    existed) ``full`` when the run evaluated 500 λ × 5 episodes, else ``custom``."""
+    ev = manifest.get("eval") or {}
+    given = ev.get("protocol")
+    if given is not None:
+        return str(given) if str(given) in PROTOCOLS else "custom"
+    return FULL if ev.get("prefs") == 500 and ev.get("episodes") == 5 else "custom"
+
+
+def protocol_label(label: str, protocol: str) -> str:
+    """``label`` with a non-full protocol appended: ``capql [smoke]``."""
+    return label if protocol == FULL else f"{label} [{protocol}]"
 
 
 def label_sort_key(label: str) -> tuple[bool, str, str]:
@@ -153,38 +185,52 @@ class Store:
 # ---------------------------------------------------------------------------- labels and mixing
 
 
-def _group_key(record: results.RunRecord) -> tuple[str, str, str]:
+GroupKey = tuple[str, str, str, str]
+
+
+def _group_key(record: results.RunRecord) -> GroupKey:
     manifest = record.manifest or {}
     eval_info = manifest.get("eval") or {}
-    return (record.config_hash, str(manifest.get("budget")), str(eval_info.get("prefs_hash")))
+    return (
+        record.config_hash,
+        str(manifest.get("budget")),
+        str(eval_info.get("prefs_hash")),
+        protocol_of(manifest),
+    )
 
 
-def _key_labels(
-    algo: str, keys: list[tuple[str, str, str]], given: dict[tuple[str, str, str], str] | None = None
-) -> dict[tuple[str, str, str], str]:
-    """``algo@hash``, extended by ``:budget`` and ``:Λhash`` only where needed to tell keys apart.
+def _is_complete(record: results.RunRecord) -> bool:
+    return record.manifest is not None and str(record.manifest.get("status")) == INCLUDED
+
+
+def _key_labels(algo: str, keys: list[GroupKey], given: dict[GroupKey, str] | None = None) -> dict[GroupKey, str]:
+    """``algo@hash``, extended by ``:budget`` and ``:Λhash`` only where needed to tell keys apart, and by
+    `` [protocol]`` for a non-full evaluation protocol.
 
     When every key carries a distinct label from its manifests (``morlbench run --label``, a sweep
-    variant), rows are ``algo@label`` instead.
+    variant), rows are ``algo@label`` instead. A single key is just ``algo`` (with its protocol).
     """
     given = given or {}
     names = [given.get(k) for k in keys]
+    if len(keys) == 1:
+        return {keys[0]: protocol_label(algo, keys[0][3])}
     if all(names) and len(set(names)) == len(names):
-        return {k: f"{algo}@{name}" for k, name in zip(keys, names, strict=True)}
+        return {k: protocol_label(f"{algo}@{name}", k[3]) for k, name in zip(keys, names, strict=True)}
     out = {}
     for key in keys:
+        same = [other for other in keys if other[3] == key[3]]  # the protocol suffix tells the others apart
         parts = [key[0]]
-        if sum(1 for other in keys if other[0] == key[0]) > 1:
+        if sum(1 for other in same if other[0] == key[0]) > 1:
             parts.append(key[1])
-            if sum(1 for other in keys if other[:2] == key[:2]) > 1:
+            if sum(1 for other in same if other[:2] == key[:2]) > 1:
                 parts.append(key[2][:8])
-        out[key] = f"{algo}@" + ":".join(parts)
+        out[key] = protocol_label(f"{algo}@" + ":".join(parts), key[3])
     return out
 
 
-def _describe_mix(env: str, algo: str, keys: list[tuple[str, str, str]]) -> str:
+def _describe_mix(env: str, algo: str, keys: list[GroupKey]) -> str:
     fields = []
-    for i, name in enumerate(("config hashes", "budgets", "Λ hashes")):
+    for i, name in enumerate(("config hashes", "budgets", "Λ hashes", "evaluation protocols")):
         values = sorted({k[i] for k in keys})
         if len(values) > 1:
             fields.append(f"{name} {', '.join(values)}")
@@ -193,32 +239,42 @@ def _describe_mix(env: str, algo: str, keys: list[tuple[str, str, str]]) -> str:
 
 def assign_labels(
     records: Iterable[results.RunRecord], *, allow_mixed: bool
-) -> tuple[list[tuple[results.RunRecord, str]], list[results.RunRecord]]:
-    """The row label of every record, and the records that belong to no row.
+) -> tuple[list[tuple[results.RunRecord, str]], list[tuple[results.RunRecord, str]]]:
+    """The row label of every record, and the records that belong to no row (with why).
 
-    A record without a readable manifest joins the row of its path's config hash; it forms its own row when
-    its (env, algo) has no other run (or, with ``allow_mixed``, when no row has its hash), and is otherwise
-    unattributed (listed in the notes, in no cell).
+    Only complete runs define the rows (configurations) of an (env, algo). A run that is not complete joins
+    the row of its configuration; when its (env, algo) has no complete run it forms the row ``algo`` (with
+    its protocol); otherwise it is unattributed. A record without a readable manifest joins the row of its
+    path's config hash; it forms its own row when its (env, algo) has no complete run (or, with
+    ``allow_mixed``, when no row has its hash), and is otherwise unattributed. Unattributed runs are listed
+    in the excluded runs, in no cell.
 
     Raises:
-        MixedRunsError: If an (env, algo) mixes config hashes, budgets or Λ hashes and not ``allow_mixed``.
+        MixedRunsError: If the complete runs of an (env, algo) mix config hashes, budgets, Λ hashes or
+            evaluation protocols and not ``allow_mixed``.
     """
     by_pair: dict[tuple[str, str], list[results.RunRecord]] = defaultdict(list)
     for record in records:
         by_pair[(record.env, record.algo)].append(record)
     labelled: list[tuple[results.RunRecord, str]] = []
-    unattributed: list[results.RunRecord] = []
+    unattributed: list[tuple[results.RunRecord, str]] = []
     mixed: list[str] = []
     for (env, algo), recs in sorted(by_pair.items()):
-        keys = sorted({_group_key(r) for r in recs if r.manifest is not None})
+        keys = sorted({_group_key(r) for r in recs if _is_complete(r)})
         if len(keys) > 1 and not allow_mixed:
             mixed.append(_describe_mix(env, algo, keys))
             continue
-        given = {_group_key(r): str(r.manifest["label"]) for r in recs if r.manifest and r.manifest.get("label")}
-        names = _key_labels(algo, keys, given) if len(keys) > 1 else dict.fromkeys(keys, algo)
+        given = {_group_key(r): str(r.manifest["label"]) for r in recs if _is_complete(r) and r.manifest.get("label")}
+        names = _key_labels(algo, keys, given) if keys else {}
         for record in recs:
             if record.manifest is not None:
-                labelled.append((record, names[_group_key(record)]))
+                key = _group_key(record)
+                if key in names:
+                    labelled.append((record, names[key]))
+                elif not keys:
+                    labelled.append((record, protocol_label(algo, key[3])))
+                else:
+                    unattributed.append((record, "no complete run has its configuration"))
                 continue
             matches = sorted({names[k] for k in keys if k[0] == record.config_hash})
             if len(matches) == 1:
@@ -228,10 +284,11 @@ def assign_labels(
             elif allow_mixed and not matches:
                 labelled.append((record, f"{algo}@{record.config_hash}"))
             else:
-                unattributed.append(record)
+                unattributed.append((record, "its config hash matches no row"))
     if mixed:
         raise MixedRunsError(
-            "runs that must not be pooled (different configs, budgets or preference sets): "
+            "complete runs that must not be pooled (different configs, budgets, preference sets or evaluation "
+            "protocols): "
             + " | ".join(mixed)
             + ". Pass --allow-mixed to report each configuration as its own row (algo@hash), "
             "or --budget NAME to keep one budget."
@@ -257,22 +314,82 @@ def status_reason(manifest: dict[str, Any]) -> str:
     return short_reason(f"{status}{progress}")
 
 
-def _curves(frame: pd.DataFrame) -> tuple[list[tuple[int, np.ndarray, np.ndarray]], str]:
-    rows = frame[frame["phase"] == "curve"]
+Evaluation = tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
+@dataclass(slots=True)
+class _Table:
+    """The columns of a return table the report reads, as numpy arrays (one conversion per run)."""
+
+    phase: np.ndarray
+    step: np.ndarray
+    pref_id: np.ndarray
+    episode: np.ndarray
+    lam: np.ndarray
+    g: np.ndarray
+
+    @classmethod
+    def of(cls, frame: pd.DataFrame) -> _Table:
+        d = results.reward_dim_of(frame)
+        return cls(
+            frame["phase"].to_numpy(),
+            frame["step"].to_numpy(dtype=np.int64),
+            frame["pref_id"].to_numpy(dtype=np.int64),
+            frame["episode"].to_numpy(dtype=np.int64),
+            frame[[f"lambda_{k + 1}" for k in range(d)]].to_numpy(dtype=np.float64),
+            frame[[f"G_{k + 1}" for k in range(d)]].to_numpy(dtype=np.float64),
+        )
+
+
+def _evaluations(table: _Table, phase: str) -> dict[int, Evaluation | None]:
+    """Every ``phase`` evaluation of a return table, by step: ``(prefs[n, d], returns[n, E, d], pref_ids[n])``.
+
+    The arrays :func:`morlbench.results.phase_arrays` gives for each step (rows sorted by λ then episode,
+    the preferences from the first episode's rows), from one sort of the table's numpy columns instead of
+    one filtered frame per step; a step whose rows are not a full (λ × episode) grid maps to None.
+    """
+    rows = np.flatnonzero(table.phase == phase)
+    steps, pref_id, episode = table.step[rows], table.pref_id[rows], table.episode[rows]
+    order = np.lexsort((episode, pref_id, steps))
+    rows, steps, pref_id, episode = rows[order], steps[order], pref_id[order], episode[order]
+    d = table.g.shape[1]
+    out: dict[int, Evaluation | None] = {}
+    bounds = np.flatnonzero(np.diff(steps)) + 1
+    for start, stop in zip([0, *bounds], [*bounds, len(steps)], strict=True):
+        if start == stop:
+            continue
+        ids, eps = np.unique(pref_id[start:stop]), np.unique(episode[start:stop])
+        if stop - start != len(ids) * len(eps):
+            out[int(steps[start])] = None
+            continue
+        first = rows[start + np.flatnonzero(episode[start:stop] == eps[0])]
+        g = table.g[rows[start:stop]].reshape(len(ids), len(eps), d)
+        out[int(steps[start])] = (table.lam[first], g, ids)
+    return out
+
+
+def _curves(table: _Table) -> tuple[list[tuple[int, np.ndarray, np.ndarray]], str]:
     out: list[tuple[int, np.ndarray, np.ndarray]] = []
     bad: list[int] = []
-    for step, sub in rows.groupby("step", sort=True):
-        try:
-            prefs, g, _ = results.phase_arrays(sub, "curve", int(step))
-        except results.StoreError:
-            bad.append(int(step))
-            continue
-        if np.all(np.isfinite(g)):
-            out.append((int(step), prefs, g))
+    for step, evaluation in sorted(_evaluations(table, "curve").items()):
+        if evaluation is not None and np.all(np.isfinite(evaluation[1])):
+            out.append((step, evaluation[0], evaluation[1]))
         else:
-            bad.append(int(step))
+            bad.append(step)
     note = f"curve evaluations skipped (incomplete or non-finite) at steps {bad}" if bad else ""
     return out, note
+
+
+def _final(table: _Table) -> Evaluation:
+    """The last final evaluation (as :func:`morlbench.results.final_arrays`)."""
+    finals = _evaluations(table, "final")
+    if not finals:
+        raise results.StoreError("no final evaluation rows")
+    step = max(finals)
+    evaluation = finals[step]
+    if evaluation is None:
+        raise results.StoreError(f"final evaluation at step {step} is not a full (λ × episode) grid")
+    return evaluation
 
 
 def _load_run(record: results.RunRecord, info: RunInfo) -> tuple[RunInfo, RunData | None, str]:
@@ -286,8 +403,8 @@ def _load_run(record: results.RunRecord, info: RunInfo) -> tuple[RunInfo, RunDat
     if status != INCLUDED:
         return _with(info, status, status_reason(record.manifest)), None, ""
     try:
-        frame = results.load_returns(record.path)
-        prefs, g, ids = results.final_arrays(frame)
+        table = _Table.of(results.load_returns(record.path))
+        prefs, g, ids = _final(table)
     except results.StoreError as err:
         reason = short_reason(f"corrupt returns: {str(err).replace(str(record.path), info.rel_path)}")
         return _with(info, "corrupt", reason), None, ""
@@ -297,7 +414,7 @@ def _load_run(record: results.RunRecord, info: RunInfo) -> tuple[RunInfo, RunDat
     if declared is not None and int(declared) != g.shape[2]:
         reason = f"corrupt returns: {g.shape[2]} objectives, manifest says {declared}"
         return _with(info, "corrupt", reason), None, ""
-    curves, note = _curves(frame)
+    curves, note = _curves(table)
     return info, RunData(info, prefs, g, ids, curves), note
 
 
@@ -388,7 +505,7 @@ def load_store(root: str | Path, *, budget: str | None = None, allow_mixed: bool
     Args:
         root: Results root.
         budget: Keep only runs whose manifest budget is this name (runs without a readable manifest stay).
-        allow_mixed: Report each (config hash, budget, Λ hash) of an (env, algo) as its own row.
+        allow_mixed: Report each (config hash, budget, Λ hash, protocol) of an (env, algo) as its own row.
 
     Raises:
         MixedRunsError: See :func:`assign_labels`.
@@ -406,13 +523,19 @@ def load_store(root: str | Path, *, budget: str | None = None, allow_mixed: bool
             continue
         kept.append(record)
     labelled, loose = assign_labels(kept, allow_mixed=allow_mixed)
-    labelled.sort(key=lambda item: (item[0].env, label_sort_key(item[1]), item[0].seed, str(item[0].path)))
+    # A complete run goes first, so it keeps its row and seed when another run claims the same.
+    labelled.sort(
+        key=lambda item: (
+            item[0].env,
+            label_sort_key(item[1]),
+            item[0].seed,
+            not _is_complete(item[0]),
+            str(item[0].path),
+        )
+    )
     runs: list[RunInfo] = []
     data: dict[tuple[str, str, int], RunData] = {}
-    unattributed = [
-        _unattributed(_load_run(r, _info(r, r.algo, root))[0], "its config hash matches no row")
-        for r in loose
-    ]
+    unattributed = [_unattributed(_load_run(r, _info(r, r.algo, root))[0], why) for r, why in loose]
     notes: list[str] = []
     seen: set[tuple[str, str, int]] = set()
     for record, label in labelled:
@@ -428,7 +551,9 @@ def load_store(root: str | Path, *, budget: str | None = None, allow_mixed: bool
         if note:
             notes.append(f"{info.rel_path}: {note}")
     envs = {}
-    for name in sorted({r.env for r in runs}):
+    # An env is reported (and is a task of the aggregate) only when it has an included run; runs of other
+    # envs are listed with the excluded runs.
+    for name in sorted({e for e, _, _ in data}):
         env_runs = [r for r in runs if r.env == name]
         env_data = [d for (e, _, _), d in data.items() if e == name]
         envs[name] = _env_info(name, env_runs, env_data)

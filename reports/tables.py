@@ -1,8 +1,9 @@
 """Table cells and deterministic writers: CSV (canonical, raw values), Markdown and LaTeX (booktabs).
 
-A :class:`Table` holds typed cells; each writer renders them with fixed formatting, so the same data give
-byte-identical files. Display tables may divide a column by a power of ten (the paper's "HV (×10^8)");
-CSV files are written from plain records with raw values (:func:`write_csv`).
+A :class:`Table` holds typed cells; each writer (Markdown, LaTeX, HTML) renders them with fixed formatting,
+so the same data give byte-identical files. Display tables may divide a column by a power of ten (the
+paper's "HV (×10⁸)", chosen from the data by :func:`choose_scale`); CSV files are written from plain records
+with raw values (:func:`write_csv`). Integer columns (counts of steps, updates) show whole numbers.
 
 Number format (Markdown / LaTeX): two decimals for ``1e-2 <= |x| < 1e5`` and for 0, otherwise
 ``%.2e``; the std of a cell follows its mean's format. A cell of a seed statistic reads
@@ -13,8 +14,10 @@ seeds (reasons in the table notes); one seed shows its value without ``±``, non
 from __future__ import annotations
 
 import csv
+import html
 import io
 import math
+import re
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -22,6 +25,8 @@ from typing import Any
 import numpy as np
 
 DASH = "–"
+#: Mark of an interval from a row with a single run on some task (the bootstrap misses its seed variation).
+SINGLE_RUN = "‡"
 
 
 @dataclass(frozen=True, slots=True)
@@ -37,21 +42,24 @@ class Stat:
 
 @dataclass(frozen=True, slots=True)
 class Interval:
-    """A point estimate with a confidence interval."""
+    """A point estimate with a confidence interval; ``flag`` (a mark such as ``‡``) follows the interval."""
 
     point: float
     low: float
     high: float
+    flag: str = ""
 
 
 @dataclass(frozen=True, slots=True)
 class Column:
-    """A display column: ``label``, divided by ``10**scale`` in Markdown / LaTeX, with an optional mark."""
+    """A display column: ``label``, divided by ``10**scale`` in Markdown / LaTeX / HTML, with an optional mark;
+    ``integer`` columns round their numbers to whole ones."""
 
     label: str
     scale: int = 0
     mark: str = ""
     align: str = "r"
+    integer: bool = False
 
 
 @dataclass(slots=True)
@@ -75,6 +83,34 @@ def seed_stat(values: Mapping[int, float], seeds: Sequence[int]) -> Stat:
 
 
 # ---------------------------------------------------------------------------- numbers
+
+_SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
+_FROM_SUPERSCRIPT = str.maketrans("⁻⁰¹²³⁴⁵⁶⁷⁸⁹", "-0123456789")
+
+
+def times_ten(k: int) -> str:
+    """``×10³``, ``×10⁻²``: the display factor of a column divided by ``10**k``."""
+    return "×10" + str(int(k)).translate(_SUPERSCRIPT)
+
+
+def choose_scale(values: Iterable[float | None], preferred: int = 0) -> int:
+    """The power of ten to divide a column by so that its numbers read well with two decimals.
+
+    ``preferred`` (the paper's factor for the column, 0 for none) is kept when the largest magnitude
+    divided by it lies in [0.1, 10⁴); otherwise the factor comes from the data: 0 when the largest
+    magnitude lies in [0.1, 10⁴), else the power of ten of the largest magnitude (so it reads 1.00–9.99).
+    A column without finite non-zero values keeps ``preferred``.
+    """
+    finite = [abs(float(v)) for v in values if v is not None and math.isfinite(float(v)) and v != 0]
+    if not finite:
+        return preferred
+    top = max(finite)
+    if 0.1 <= top / 10.0**preferred < 1e4:
+        return preferred
+    if 0.1 <= top < 1e4:
+        return 0
+    return math.floor(math.log10(top))
+
 
 
 def _fixed(x: float) -> bool:
@@ -121,10 +157,10 @@ def render_stat(stat: Stat, scale: int = 0) -> str:
 
 def render_interval(iv: Interval, scale: int = 0) -> str:
     point, low, high = (_scaled(v, scale) for v in (iv.point, iv.low, iv.high))
-    return f"{fmt_num(point)} [{fmt_num(low, like=point)}, {fmt_num(high, like=point)}]"
+    return f"{fmt_num(point)} [{fmt_num(low, like=point)}, {fmt_num(high, like=point)}]{iv.flag}"
 
 
-def render_cell(cell: Any, scale: int = 0) -> str:
+def render_cell(cell: Any, scale: int = 0, *, integer: bool = False) -> str:
     if cell is None:
         return DASH
     if isinstance(cell, Stat):
@@ -136,8 +172,14 @@ def render_cell(cell: Any, scale: int = 0) -> str:
     if isinstance(cell, int | np.integer):
         return str(int(cell))
     if isinstance(cell, float | np.floating):
+        if integer and math.isfinite(cell):
+            return str(round(float(cell) / 10.0**scale))
         return fmt_num(_scaled(float(cell), scale))
     return str(cell)
+
+
+def _render(cell: Any, col: Column) -> str:
+    return render_cell(cell, col.scale, integer=col.integer)
 
 
 # ---------------------------------------------------------------------------- CSV
@@ -161,7 +203,7 @@ def _md_escape(text: str) -> str:
 
 
 def _md_header(col: Column) -> str:
-    scale = f" (×10^{col.scale})" if col.scale else ""
+    scale = f" ({times_ten(col.scale)})" if col.scale else ""
     return _md_escape(f"{col.label}{col.mark}{scale}")
 
 
@@ -171,7 +213,7 @@ def to_markdown(table: Table, *, level: int = 3) -> str:
     lines.append("| " + " | ".join(_md_header(c) for c in table.columns) + " |")
     lines.append("|" + "|".join(":---" if c.align == "l" else "---:" for c in table.columns) + "|")
     for row in table.rows:
-        cells = [_md_escape(render_cell(v, c.scale)) for v, c in zip(row, table.columns, strict=True)]
+        cells = [_md_escape(_render(v, c)) for v, c in zip(row, table.columns, strict=True)]
         lines.append("| " + " | ".join(cells) + " |")
     if table.notes:
         lines.append("")
@@ -216,15 +258,28 @@ _TEX_SPECIAL = {
 }
 
 
+_TIMES_TEN = re.compile("×10([⁻⁰¹²³⁴⁵⁶⁷⁸⁹]+)")
+
+
 def tex_escape(text: str) -> str:
-    """LaTeX-safe text (special characters and the few non-ASCII symbols the report uses)."""
-    return "".join(_TEX_SPECIAL.get(ch, ch) for ch in text)
+    """LaTeX-safe text (special characters and the few non-ASCII symbols the report uses).
+
+    A display factor ``×10³`` (:func:`times_ten`) becomes ``$\\times 10^{3}$``.
+    """
+    parts = _TIMES_TEN.split(text)
+    out = []
+    for i, part in enumerate(parts):
+        if i % 2:
+            out.append(f"$\\times 10^{{{part.translate(_FROM_SUPERSCRIPT)}}}$")
+        else:
+            out.append("".join(_TEX_SPECIAL.get(ch, ch) for ch in part))
+    return "".join(out)
 
 
 def _tex_header(col: Column) -> str:
     text = tex_escape(col.label) + tex_escape(col.mark)
     if col.scale:
-        text += f" ($\\times 10^{{{col.scale}}}$)"
+        text += " (" + tex_escape(times_ten(col.scale)) + ")"
     return text
 
 
@@ -243,7 +298,7 @@ def to_latex(table: Table) -> str:
     lines.append(" & ".join(_tex_header(c) for c in table.columns) + r" \\")
     lines.append(r"\midrule")
     for row in table.rows:
-        cells = [tex_escape(render_cell(v, c.scale)) for v, c in zip(row, table.columns, strict=True)]
+        cells = [tex_escape(_render(v, c)) for v, c in zip(row, table.columns, strict=True)]
         lines.append(" & ".join(cells) + r" \\")
     lines += [r"\bottomrule", r"\end{tabular}"]
     if table.notes:
@@ -259,3 +314,36 @@ def latex_document(tables: Sequence[Table], comment: str = "") -> str:
     if comment:
         head += "".join(f"% {line}\n" for line in comment.splitlines())
     return head + "\n" + "\n".join(to_latex(t) for t in tables)
+
+
+# ---------------------------------------------------------------------------- HTML
+
+
+def _html_header(col: Column) -> str:
+    scale = f" ({times_ten(col.scale)})" if col.scale else ""
+    return html.escape(f"{col.label}{col.mark}{scale}")
+
+
+def to_html(table: Table, anchor: str) -> str:
+    """A ``<section>`` with the title, the table (class ``report-table``) and its notes, ids from ``anchor``."""
+    aligns = ["l" if c.align == "l" else "r" for c in table.columns]
+    lines = [
+        f'<section class="table" id="{html.escape(anchor)}">',
+        f"<h3>{html.escape(table.title)}</h3>",
+        f'<table class="report-table" data-title="{html.escape(table.title)}">',
+        "<thead><tr>"
+        + "".join(f'<th class="{a}">{_html_header(c)}</th>' for c, a in zip(table.columns, aligns, strict=True))
+        + "</tr></thead>",
+        "<tbody>",
+    ]
+    for row in table.rows:
+        cells = "".join(
+            f'<td class="{a}">{html.escape(_render(v, c))}</td>'
+            for v, c, a in zip(row, table.columns, aligns, strict=True)
+        )
+        lines.append(f"<tr>{cells}</tr>")
+    lines += ["</tbody>", "</table>"]
+    if table.notes:
+        lines.append('<ul class="notes">' + "".join(f"<li>{html.escape(n)}</li>" for n in table.notes) + "</ul>")
+    lines.append("</section>")
+    return "\n".join(lines) + "\n"

@@ -1,4 +1,4 @@
-"""Import direction (DESIGN §1, STYLE §3) and explicit randomness (STYLE principle 5), by AST."""
+"""Import direction (README "Adding an algorithm") and explicit randomness (every draw from a seeded stream), by AST."""
 
 from __future__ import annotations
 

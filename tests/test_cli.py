@@ -32,6 +32,7 @@ def test_list_envs_and_algos_as_json():
             "humanoid2d", "humanoid5d"} <= names
     walker = next(r for r in envs if r["env"] == "walker2d")
     assert walker["obs/act/d"] == "17/6/2" and walker["HV ref"] == "(0.0, -8000.0)"
+    assert walker["budgets"] == "2k/200k/3M"
     algos = json.loads(invoke("list", "algos", "--json").stdout)
     assert "random" in {a["algo"] for a in algos}
 
@@ -40,7 +41,6 @@ def test_list_envs_and_algos_as_json():
     ("args", "needle"),
     [
         (["run", "--algo", "randon", "--env", "dst"], "did you mean 'random'"),
-        (["run", "--algo", "random", "--env", "walker"], None),  # alias is fine -> checked separately
         (["run", "--algo", "random", "--env", "dts"], "did you mean 'dst'"),
         (["run", "--algo", "random", "--env", "dst", "--budget", "0"], "must be positive"),
         (["run", "--algo", "random", "--env", "dst", "--budget", "-5"], "must be positive"),
@@ -53,18 +53,31 @@ def test_list_envs_and_algos_as_json():
     ],
 )
 def test_usage_errors_exit_2_before_any_compute(args, needle, tmp_path):
-    if needle is None:
-        return
     res = invoke(*args, root=tmp_path)
     assert res.exit_code == 2, res.output
     assert needle in res.stderr
     assert not any(tmp_path.iterdir()), "nothing may be written for a usage error"
 
 
+def test_env_alias_runs_under_the_canonical_name(tmp_path):
+    """``--env walker`` is an alias, not a usage error: the run is stored as walker2d."""
+    res = invoke("run", "--algo", "random", "--env", "walker", "--budget", "20", "--eval-prefs", "2",
+                 "--eval-episodes", "1", "--eval-every", "0", root=tmp_path)
+    assert res.exit_code == 0, res.output
+    run_dir = tmp_path.joinpath(res.stdout.strip()).resolve()
+    assert run_dir.relative_to(tmp_path.resolve()).parts[:2] == ("walker2d", "random")
+    manifest = json.loads((run_dir / "manifest.json").read_text())
+    assert (manifest["status"], manifest["env"], manifest["env_steps"]) == ("complete", "walker2d", 20)
+    assert len(pd.read_parquet(run_dir / "returns.parquet").query("phase == 'final'")) == 2
+
+
 def test_set_help_lists_documented_keys():
     res = invoke("run", "--algo", "random", "--env", "dst", "--set", "help")
     assert res.exit_code == 0
-    assert "log_every" in res.stderr and "Env steps between two yielded diagnostics" in res.stderr
+    rows = [line.split("\t") for line in res.stdout.splitlines()]  # tab-separated: stdout is not a terminal
+    assert rows[0] == ["key", "type", "default", "description"]
+    log_every = next(r for r in rows if r[0] == "log_every")
+    assert log_every[1] == "int" and "Env steps between two yielded diagnostics" in log_every[3]
 
 
 def test_run_skip_and_eval_round_trip(tmp_path):

@@ -1,9 +1,9 @@
-"""The reliability promises P1–P12 (``reference/ecosystem.md`` §5.2), one or a few tests each.
+"""The reliability promises P1–P12 (docs/reliability.md), one or a few tests each.
 
 Everything runs the ``random`` algorithm on DST with tiny budgets (``_runs.TINY``: 400 steps,
 checkpoints and curve evaluations every 40 steps), in-process where it can and as a child
 process where a signal or ``kill -9`` is the point. Faults come from ``MORLBENCH_FAULT``
-(``runner._fault``).
+(``morlbench.runner.faults``).
 """
 
 from __future__ import annotations
@@ -231,8 +231,8 @@ def test_p4_rerunning_a_sweep_executes_exactly_the_corrupt_run(tmp_path, monkeyp
     from morlbench import executors
 
     calls = []
-    real = executors.run_in_process
-    monkeypatch.setattr(executors, "run_in_process", lambda spec: calls.append(spec.key) or real(spec))
+    real = executors.debug.run_in_process
+    monkeypatch.setattr(executors.debug, "run_in_process", lambda spec: calls.append(spec.key) or real(spec))
     path = sweep_file(tmp_path, _GRID)
     root = tmp_path / "runs"
     args = [f"--results={root}", "sweep", str(path), "--backend=debug", "--json"]
@@ -449,12 +449,12 @@ def test_p10_a_stop_at_a_boundary_before_its_evaluation_still_evaluates_it(tmp_p
     root = tmp_path / "runs"
     real = runner._Run.evaluate
 
-    def no_eval_at_200(self, step, phase):
+    def no_eval_at_200(self, step, phase, **kw):
         assert (step, phase) != (200, "curve"), "the stop should come first"
-        return real(self, step, phase)
+        return real(self, step, phase, **kw)
 
     monkeypatch.setenv("MORLBENCH_FAULT", "hang@200")  # the signal arrives at step 200 (a curve step)
-    monkeypatch.setattr(runner, "_hang", lambda flag, limit_s=600.0: flag(signal.SIGTERM, None))
+    monkeypatch.setattr(runner.faults, "_hang", lambda flag, limit_s=600.0: flag(signal.SIGTERM, None))
     monkeypatch.setattr(runner._Run, "evaluate", no_eval_at_200)
     out = runner.run_one(request(root))
     assert out.status == "interrupted" and out.exit_code == 143
@@ -582,6 +582,6 @@ def test_sweep_files_are_data_parsed_by_tomllib_only(tmp_path):
     res = invoke([f"--results={tmp_path / 'runs'}", "sweep", str(path), "--dry-run"])
     assert res.exit_code == 2 and "unknown algorithm" in res.stderr
     assert not marker.exists()
-    source = (Path(runner.__file__).parent / "sweep.py").read_text()
+    source = (Path(results.__file__).parent / "sweep.py").read_text()
     for forbidden in ("eval(", "exec(", "pickle", "yaml", "import_module"):
         assert forbidden not in source

@@ -58,9 +58,16 @@ def write_run(
     norm=None,
     front=None,
     curve=True,
+    protocol="full",
+    max_steps=None,
+    scales=None,
     **extra,
 ):
-    """A run folder with a manifest (the runner's fields) and, for complete runs, a return table."""
+    """A run folder with a manifest (the runner's fields) and, for complete runs, a return table.
+
+    ``protocol`` is the manifest's ``eval.protocol`` (None: a manifest written before the key existed),
+    ``max_steps`` its ``eval.max_episode_steps``; ``scales`` updates ``env_data`` (``ut_scale``, ``hv_scale``).
+    """
     run = results.run_dir(root, env, algo, chash, seed)
     run.mkdir(parents=True, exist_ok=True)
     n, episodes, d = g.shape
@@ -77,7 +84,7 @@ def write_run(
         "objectives": [f"o{k}" for k in range(d)],
         "ref_point": None if ref is None else list(ref),
         "ref_point_source": "test fixture",
-        "env_data": {"known_front": front, "hv_scale": 0, "ut_scale": 0, "normalisation": norm},
+        "env_data": {"known_front": front, "hv_scale": 0, "ut_scale": 0, "normalisation": norm} | (scales or {}),
         "timings": {
             "train_s": 2.0 + seed,
             "eval_s": 0.5,
@@ -87,7 +94,9 @@ def write_run(
         "env_steps": 1000,
         "updates": 10,
         "internal_eval_steps": 0,
-        "eval": {"prefs": n, "episodes": episodes, "prefs_hash": "p1"},
+        "eval": {"prefs": n, "episodes": episodes, "prefs_hash": "p1"}
+        | ({} if protocol is None else {"protocol": protocol})
+        | ({} if max_steps is None else {"max_episode_steps": max_steps}),
         "host": "box",
         "device": "cpu",
         **extra,
@@ -300,9 +309,13 @@ def test_empty_store(tmp_path):
     summary = build_report(tmp_path / "nothing", tmp_path / "out", reps=REPS, plots=False)
     assert summary.empty and summary.runs_found == 0
     assert "No complete runs were found" in (tmp_path / "out" / "README.md").read_text()
-    res = CliRunner().invoke(app, ["--results", str(tmp_path / "nothing"), "report", "--reps", "10"])
+    # The CLI refuses a results root that does not exist (and creates nothing); an empty one is reported.
+    res = CliRunner().invoke(app, ["--results", str(tmp_path / "missing"), "report", "--reps", "10"])
+    assert res.exit_code == 2 and "does not exist" in res.stderr and not (tmp_path / "missing").exists()
+    (tmp_path / "empty").mkdir()
+    res = CliRunner().invoke(app, ["--results", str(tmp_path / "empty"), "report", "--reps", "10"])
     assert res.exit_code == 0, res.output
-    assert res.stdout.strip() == str(tmp_path / "nothing" / "_reports" / "default")
+    assert res.stdout.strip() == str(tmp_path / "empty" / "_reports" / "default")
     assert "no complete runs" in res.stderr
 
 
@@ -456,3 +469,157 @@ def test_performance_profiles_are_the_fraction_of_scores_above_tau(tmp_path):
         assert fracs[-1] == 0.0  # the top threshold is at or above every score
         for r in mine:
             assert float(r["ci_low"]) <= float(r["fraction"]) + 1e-9 <= float(r["ci_high"]) + 2e-9
+
+
+# ---------------------------------------------------------------------------- unfinished runs (issue 16 item 10)
+
+
+def _eight_complete(root: Path) -> Path:
+    """8 complete smoke runs: morl-fb and capql × envs toy, toyb × seeds 0, 1 (normalised UT 10a)."""
+    for env in ("toy", "toyb"):
+        for s in range(2):
+            write_run(root, env, "morl-fb", s, two_objective(2.0 + s, 2.0 + s), PREFS2, norm=NORM)
+            write_run(root, env, "capql", s, two_objective(4.0, 1.0), PREFS2, norm=NORM)
+    return root
+
+
+def test_a_running_run_of_another_config_never_makes_the_store_mixed(tmp_path):
+    root = _eight_complete(tmp_path / "store")
+    # The observed store: one run still running under another budget (so another config hash).
+    write_run(root, "toy", "capql", 0, two_objective(9.0, 9.0), PREFS2, status="running", chash="h9",
+              budget="cpu", norm=NORM, env_steps=300)
+    summary = build_report(root, tmp_path / "out", reps=REPS, plots=False)  # before: MixedRunsError
+    assert (summary.runs_included, summary.runs_excluded) == (8, 1)
+    runs = read_csv(tmp_path / "out" / "tables" / "runs.csv")
+    running = cell(runs, status="running")
+    assert running["included"] == "false" and running["label"] == ""
+    assert "running at env step 300 of 1000" in running["reason"]
+    assert "no complete run has its configuration" in running["reason"]
+    readme = (tmp_path / "out" / "README.md").read_text()
+    assert "### Runs excluded from every aggregate" in readme and "toy/capql/h9/seed-0" in readme
+    assert "1 runs are not complete" in readme
+    rows = read_csv(tmp_path / "out" / "tables" / "metrics.csv")
+    assert cell(rows, env="toy", algo="capql", metric="ut")["n"] == "2"  # the row is the complete config
+    # With --allow-mixed the unfinished config makes no row of its own either.
+    build_report(root, tmp_path / "mixed", reps=REPS, plots=False, allow_mixed=True)
+    assert "@" not in (tmp_path / "mixed" / "tables" / "metrics.csv").read_text()
+
+
+def test_a_running_run_on_a_new_env_creates_no_task(tmp_path):
+    root = _eight_complete(tmp_path / "store")
+    write_run(root, "walker2d", "capql", 0, two_objective(1.0, 1.0), PREFS2, status="running", norm=NORM,
+              env_steps=200)
+    summary = build_report(root, tmp_path / "out", reps=REPS, plots=False, budget="smoke")
+    assert summary.envs == ("toy", "toyb") and summary.runs_excluded == 1
+    agg = read_csv(tmp_path / "out" / "tables" / "aggregate.csv")
+    # Before the fix walker2d became a task no algorithm had: both rows were left out, the tables empty.
+    assert {r["algo"] for r in agg} == {"capql", "morl-fb"} and {r["tasks"] for r in agg} == {"2"}
+    assert float(cell(agg, metric="mean", algo="capql")["point"]) == pytest.approx(25.0)
+    poi = read_csv(tmp_path / "out" / "tables" / "poi.csv")
+    assert float(cell(poi, algo_x="morl-fb", algo_y="capql")["point"]) == pytest.approx(0.5)
+    runs = read_csv(tmp_path / "out" / "tables" / "runs.csv")
+    assert "running at env step 200 of 1000" in cell(runs, env="walker2d")["reason"]
+    md = (tmp_path / "out" / "tables" / "metrics.md").read_text()
+    assert "walker2d" not in md  # no table for an env without an included run
+
+
+# ---------------------------------------------------------------------------- evaluation protocols
+
+
+def test_protocol_of_manifests_and_legacy_runs():
+    from morlbench.reports.load import protocol_of, protocol_of_label
+
+    assert protocol_of({"eval": {"prefs": 500, "episodes": 5}}) == "full"
+    assert protocol_of({"eval": {"prefs": 50, "episodes": 5}}) == "custom"
+    assert protocol_of({"eval": {"prefs": 500, "episodes": 5, "protocol": "smoke"}}) == "smoke"
+    assert protocol_of({}) == "custom"
+    assert protocol_of_label("capql@h1 [smoke]") == "smoke" and protocol_of_label("capql@h1") == "full"
+
+
+def test_non_full_protocol_rows_are_labelled_and_never_pooled(tmp_path):
+    root = tmp_path / "store"
+    for s in range(3):
+        write_run(root, "toy", "morl-fb", s, two_objective(2.0 + s, 2.0 + s), PREFS2, norm=NORM)
+        write_run(root, "toy", "capql", s, two_objective(4.0, 1.0), PREFS2, norm=NORM)
+        write_run(root, "toyb", "morl-fb", s, two_objective(9.0, 9.0), PREFS2, norm=NORM, protocol="smoke",
+                  max_steps=20)
+        write_run(root, "toyb", "capql", s, two_objective(1.0, 1.0), PREFS2, norm=NORM, protocol=None)
+    build_report(root, tmp_path / "out", reps=REPS, plots=False)
+    rows = read_csv(tmp_path / "out" / "tables" / "metrics.csv")
+    assert {r["algo"] for r in rows if r["env"] == "toyb"} == {"capql [custom]", "morl-fb [smoke]"}
+    assert {r["algo"] for r in rows if r["env"] == "toy"} == {"capql", "morl-fb"}
+    agg = read_csv(tmp_path / "out" / "tables" / "aggregate.csv")
+    assert {r["algo"] for r in agg} == {"capql", "morl-fb"} and {r["tasks"] for r in agg} == {"1"}
+    md = (tmp_path / "out" / "tables" / "aggregate.md").read_text()
+    assert "Rows of the custom, smoke evaluation protocol are left out of the aggregate" in md
+    assert "Left out of the aggregate (no included full-protocol run): toyb." in md
+    metrics_md = (tmp_path / "out" / "tables" / "metrics.md").read_text()
+    assert "morl-fb [smoke]: smoke evaluation protocol (2 λ × 2 episode(s), episodes capped at 20 steps)" in metrics_md
+    assert "capql [custom]: custom evaluation protocol" in metrics_md
+    assert "Evaluation protocols of the included runs: 3 custom, 6 full, 3 smoke." in (
+        tmp_path / "out" / "README.md"
+    ).read_text()
+
+
+def test_a_smoke_only_store_aggregates_its_smoke_rows(tmp_path):
+    root = tmp_path / "store"
+    for s in range(2):
+        write_run(root, "toy", "morl-fb", s, two_objective(2.0 + s, 2.0 + s), PREFS2, norm=NORM, protocol="smoke")
+        write_run(root, "toy", "capql", s, two_objective(4.0, 1.0), PREFS2, norm=NORM, protocol="smoke")
+    build_report(root, tmp_path / "out", reps=REPS, plots=False)
+    agg = read_csv(tmp_path / "out" / "tables" / "aggregate.csv")
+    assert {r["algo"] for r in agg} == {"capql [smoke]", "morl-fb [smoke]"}
+    md = (tmp_path / "out" / "tables" / "aggregate.md").read_text()
+    assert "### Normalised UT across envs (0 = random policy, 100 = topline), smoke evaluation protocol" in md
+    assert "not comparable with full-protocol results" in md
+    ed = (tmp_path / "out" / "tables" / "metrics.md").read_text()
+    assert "ED(·, morl-fb [smoke])" in ed  # the ED base is found through the protocol suffix
+
+
+def test_protocols_of_one_config_are_mixed(tmp_path):
+    root = tmp_path / "store"
+    write_run(root, "toy", "capql", 0, two_objective(4.0, 1.0), PREFS2)
+    write_run(root, "toy", "capql", 1, two_objective(4.0, 1.0), PREFS2, protocol="smoke")
+    with pytest.raises(MixedRunsError, match="evaluation protocols full, smoke"):
+        build_report(root, tmp_path / "out", reps=REPS, plots=False)
+    build_report(root, tmp_path / "out", reps=REPS, plots=False, allow_mixed=True)
+    rows = read_csv(tmp_path / "out" / "tables" / "metrics.csv")
+    assert {r["algo"] for r in rows} == {"capql@h1", "capql@h1 [smoke]"}
+
+
+# ---------------------------------------------------------------------------- display factors and formats
+
+
+def test_display_factors_follow_the_data(tmp_path):
+    root = tmp_path / "store"
+    for s in range(2):
+        # UT = 4 + s under a paper factor of 10³ (a smoke run: the paper's factor would print 0.00);
+        # HV = 2·(4 + s)·3e4 − (4 + s)² ≈ 2.7e5 with no paper factor.
+        g = np.array([[[4.0 + s, 3.0e4]] * 2, [[3.0e4, 4.0 + s]] * 2])
+        write_run(root, "toy", "capql", s, g, PREFS2, ref=(0.0, 0.0), scales={"ut_scale": 3, "hv_scale": 0})
+    build_report(root, tmp_path / "out", reps=REPS, plots=False)
+    md = (tmp_path / "out" / "tables" / "metrics.md").read_text()
+    hv = [2 * (4 + s) * 3e4 - (4 + s) ** 2 for s in range(2)]
+    assert "| Algorithm | UT | HV (×10⁵) |" in md
+    assert f"| capql | 4.50 ± 0.71 (2/2) | {np.mean(hv) / 1e5:.2f} ± {np.std(hv, ddof=1) / 1e5:.2f} (2/2) |" in md
+    assert "Display factors: UT unscaled (chosen from the data; the paper's tables use ×10³); HV ×10⁵ (chosen" in md
+    tex = (tmp_path / "out" / "tables" / "metrics.tex").read_text()
+    assert r"HV ($\times 10^{5}$)" in tex and r"the paper's tables use $\times 10^{3}$)" in tex
+    assert "textasciicircum" not in tex
+    runtime = (tmp_path / "out" / "tables" / "runtime.md").read_text()
+    assert "| seeds | budget | env steps | internal eval steps | updates |" in runtime
+    assert "| toy | capql | 2/2 | smoke (1000) | 1000 | 0 | 10 | 2.50 |" in runtime
+
+
+def test_single_run_intervals_are_flagged(tmp_path):
+    root = tmp_path / "store"
+    write_run(root, "toy", "morl-fb", 0, two_objective(2.0, 2.0), PREFS2, norm=NORM)
+    write_run(root, "toy", "capql", 0, two_objective(4.0, 1.0), PREFS2, norm=NORM)
+    write_run(root, "toy", "capql", 1, two_objective(4.0, 2.0), PREFS2, norm=NORM)
+    build_report(root, tmp_path / "out", reps=REPS, plots=False)
+    md = (tmp_path / "out" / "tables" / "aggregate.md").read_text()
+    assert "| morl-fb | 20.00 [20.00, 20.00]‡ |" in md
+    assert "| capql | 25.00 [25.00, 30.00] |" in md or "| capql | 27.50 [25.00, 30.00] |" in md
+    assert "‡ morl-fb: a single run on some task" in md
+    agg = read_csv(tmp_path / "out" / "tables" / "aggregate.csv")
+    assert cell(agg, metric="mean", algo="morl-fb")["single_run_tasks"] == "1"

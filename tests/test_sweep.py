@@ -344,7 +344,7 @@ _FAKE_CHILD = textwrap.dedent("""
 
 def test_local_backend_records_every_exit_code_and_signal(tmp_path, monkeypatch):
     """Fake children (a plain ``python -c``): thread caps, a timeout, a SIGKILL, a bare exit."""
-    monkeypatch.setattr(executors, "child_command",
+    monkeypatch.setattr(executors.process, "child_command",
                         lambda argv: [sys.executable, "-c", _FAKE_CHILD, *argv])
     monkeypatch.setattr(executors.RunSpec, "argv", lambda self: [f"--seed={self.request.seed}", str(self.run_dir)])
     specs = [executors.RunSpec(request(tmp_path, seed=s), tmp_path / f"run{s}", f"r{s}") for s in range(4)]
@@ -368,7 +368,7 @@ def test_local_backend_records_every_exit_code_and_signal(tmp_path, monkeypatch)
 
 
 def test_local_backend_stop_forwards_the_signal_and_cancels_pending_runs(tmp_path, monkeypatch):
-    monkeypatch.setattr(executors, "child_command",
+    monkeypatch.setattr(executors.process, "child_command",
                         lambda argv: [sys.executable, "-c", "import time; time.sleep(60)", *argv])
     specs = [executors.RunSpec(request(tmp_path, seed=s), tmp_path / f"run{s}", f"r{s}") for s in range(3)]
     backend = executors.LocalBackend(1)

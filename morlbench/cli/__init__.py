@@ -6,11 +6,21 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
+from typer.core import TyperGroup
 
 from morlbench import __version__
 from morlbench.cli import common
 
+
+class _Group(TyperGroup):
+    """The top-level group: global options may also follow the command (``list runs --results DIR``)."""
+
+    def parse_args(self, ctx, args):  # type: ignore[no-untyped-def]
+        return super().parse_args(ctx, common.hoist_global_options(args))
+
+
 app = typer.Typer(
+    cls=_Group,
     help="Benchmark multi-objective RL algorithms under one protocol.\n\n"
     "Example: morlbench run --algo morl-fb --env walker2d --budget cpu",
     no_args_is_help=True,
@@ -30,7 +40,8 @@ def _version(value: bool) -> None:
 def main(
     ctx: typer.Context,
     results: Path = typer.Option(
-        Path("runs"), "--results", envvar="MORLBENCH_RESULTS", help="Results root (the store).", show_default=True
+        Path("runs"), "--results", envvar="MORLBENCH_RESULTS", show_default=True,
+        help="Results root (the store); also accepted after the command.",
     ),
     verbose: bool = typer.Option(False, "-v", "--verbose", help="More output on stderr."),
     quiet: bool = typer.Option(False, "-q", "--quiet", help="No progress bars, errors only."),

@@ -1,13 +1,20 @@
-"""``morlbench list algos|envs|sweeps|runs``."""
+"""``morlbench list algos|envs|sweeps|runs``.
+
+The table goes to stdout: laid out for the terminal (identifiers never wrap) or, in a pipe, as
+tab-separated lines with a header line (:mod:`morlbench.cli.tables`). ``--json`` gives the same
+rows as a list of objects keyed by the column names.
+"""
 
 from __future__ import annotations
 
 import json
 from enum import Enum
+from typing import Any
 
 import typer
 
 from morlbench.cli import common
+from morlbench.cli.tables import Col, emit, short_counts, short_steps
 
 app = typer.Typer()
 
@@ -19,31 +26,32 @@ class What(str, Enum):
     runs = "runs"
 
 
+#: Columns of ``list runs``, in the order of :func:`morlbench.sweep.store_grid`'s rows.
+RUN_COLUMNS = (
+    Col("env", ident=True), Col("algo", ident=True), Col("config", ident=True), Col("seed", justify="right"),
+    Col("status", ident=True), Col("steps", terminal=short_counts), Col("note", fold=True, drop=1),
+)
+
+
 @app.command("list")
 def list_(
     ctx: typer.Context,
     what: What = typer.Argument(..., help="algos | envs | sweeps | runs"),
     as_json: bool = typer.Option(False, "--json", help="Machine-readable output on stdout."),
 ) -> None:
-    """List algorithms, environments, sweeps or stored runs.
+    """List algorithms, environments, sweeps or stored runs (tab-separated when piped).
 
-    Example: morlbench list envs
+    Example: morlbench list envs | grep fruit-tree
     """
     rows, columns, title = _rows(ctx, what)
     if as_json:
-        typer.echo(json.dumps([dict(zip(columns, r, strict=True)) for r in rows], indent=1))
+        names = [c.name for c in columns]
+        typer.echo(json.dumps([dict(zip(names, r, strict=True)) for r in rows], indent=1))
         return
-    from rich.table import Table
-
-    table = Table(title=title)
-    for c in columns:
-        table.add_column(c, overflow="fold")
-    for r in rows:
-        table.add_row(*[str(x) for x in r])
-    common.console().print(table)
+    emit(columns, rows, title=title)
 
 
-def _rows(ctx: typer.Context, what: What) -> tuple[list[list], list[str], str]:
+def _rows(ctx: typer.Context, what: What) -> tuple[list[list[Any]], tuple[Col, ...], str]:
     if what is What.algos:
         return _algos()
     if what is What.envs:
@@ -51,15 +59,25 @@ def _rows(ctx: typer.Context, what: What) -> tuple[list[list], list[str], str]:
     if what is What.sweeps:
         from morlbench import sweep
 
-        rows = [[s.name, len(s.expand()), s.budget, s.description] for s in sweep.named_sweeps()]
-        return rows, ["sweep", "runs", "budget", "description"], "Named sweeps (morlbench sweep NAME)"
+        try:
+            rows = [[s.name, len(s.expand()), s.budget, s.description] for s in sweep.named_sweeps()]
+        except sweep.SweepError as err:
+            common.fail_usage(str(err))
+        cols = (Col("sweep", ident=True), Col("runs", justify="right"), Col("budget", ident=True),
+                Col("description", fold=True))
+        return rows, cols, "Named sweeps (morlbench sweep NAME)"
     from morlbench import sweep
+    from morlbench.results import StoreError
 
-    grid = sweep.store_grid(ctx.obj.results)
-    return grid, ["env", "algo", "config", "seed", "status", "steps", "note"], f"Runs in {ctx.obj.results}"
+    root = common.store_root(ctx)
+    try:
+        grid = sweep.store_grid(root)
+    except (StoreError, OSError) as err:
+        common.fail_usage(f"cannot read the results root {root}: {err}")
+    return grid, RUN_COLUMNS, f"Runs in {root}"
 
 
-def _algos() -> tuple[list[list], list[str], str]:
+def _algos() -> tuple[list[list[Any]], tuple[Col, ...], str]:
     from morlbench import registry
 
     rows = []
@@ -67,21 +85,26 @@ def _algos() -> tuple[list[list], list[str], str]:
         cls = registry.load(name)
         doc = ((cls.__module__ and __import__(cls.__module__, fromlist=["_"]).__doc__) or "").strip()
         first = " ".join(doc.split("\n\n", 1)[0].split())  # the docstring's first paragraph, one line
-        rows.append([name, "/".join(sorted(cls.action_kinds)), first.replace("``", "")])
-    return rows, ["algo", "actions", "description"], "Algorithms (morlbench run --algo NAME)"
+        kinds = ", ".join(k for k in ("discrete", "continuous") if k in cls.action_kinds)
+        first = first.replace("``", "")
+        rows.append([name, kinds, first.removeprefix(f"{name}: ")])
+    cols = (Col("algo", ident=True), Col("actions"), Col("description", fold=True))
+    return rows, cols, "Algorithms (morlbench run --algo NAME)"
 
 
-def _envs() -> tuple[list[list], list[str], str]:
+def _envs() -> tuple[list[list[Any]], tuple[Col, ...], str]:
     from morlbench.envs.specs import SPECS
 
     rows = []
     for s in SPECS:
         kwargs = ", ".join(f"{k}={v}" for k, v in s.kwargs.items())
-        budgets = "/".join(f"{s.budgets[b].steps:,}" for b in ("smoke", "cpu", "paper"))
+        budgets = "/".join(short_steps(s.budgets[b].steps) for b in ("smoke", "cpu", "paper"))
         rows.append([
             s.name, ", ".join(s.aliases), f"{s.gym_id}" + (f" ({kwargs})" if kwargs else ""),
             f"{s.obs_dim}/{s.action_dim}{'d' if s.action_kind == 'discrete' else ''}/{s.reward_dim}",
             ", ".join(s.objectives), "—" if s.ref_point is None else str(tuple(s.ref_point)), budgets,
         ])
-    cols = ["env", "aliases", "build", "obs/act/d", "objectives", "HV ref", "smoke/cpu/paper steps"]
-    return rows, cols, "Environments (any MO-Gymnasium id also works as --env ID)"
+    cols = (Col("env", ident=True), Col("aliases", drop=3), Col("build", drop=5), Col("obs/act/d", ident=True),
+            Col("objectives", drop=2), Col("HV ref", drop=4), Col("budgets", ident=True, drop=1))
+    return rows, cols, ("Environments (budgets: smoke/cpu/paper env steps; any MO-Gymnasium id also works as "
+                        "--env ID)")

@@ -47,6 +47,8 @@ def report(
 ) -> None:
     """Build tables (CSV, Markdown, LaTeX) and plots from the stored runs; print the output folder.
 
+    The results root must exist; nothing is written when it or the output folder cannot be used.
+
     Example: morlbench report --reps 1000 --out report/
     """
     from morlbench.reports.build import build_report
@@ -58,8 +60,9 @@ def report(
         common.fail_usage(f"invalid --reps {reps}: must be a positive integer")
     if seed < 0:
         common.fail_usage(f"invalid --seed {seed}: must be non-negative")
-    root = Path(ctx.obj.results)
+    root = common.store_root(ctx)
     out_dir = out if out is not None else root / "_reports" / "default"
+    common.check_writable_folder(out_dir, "report folder")
     common.info(ctx, f"report of {root} -> {out_dir} ({reps} bootstrap replicates, seed {seed})")
     try:
         summary = build_report(
@@ -76,6 +79,10 @@ def report(
         common.fail_usage(str(err))
     except StoreError as err:
         common.fail_usage(str(err))
+    except OSError as err:
+        where = f"{err.filename}: " if err.filename else ""
+        common.fail(f"error: cannot write the report to {out_dir}: {where}{err.strerror or err}",
+                    common.os_error_code(err))
     if summary.empty:
         common.info(ctx, f"no complete runs found under {root}; wrote {out_dir / 'README.md'}")
     else:

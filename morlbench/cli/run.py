@@ -33,18 +33,14 @@ def parse_ref_point(text: str | None) -> tuple[float, ...] | None:
 
 
 def print_config_help(algo: str) -> None:
-    from rich.table import Table
-
+    """The algorithm's config keys on stdout (a table on a terminal, tab-separated in a pipe)."""
     from morlbench import registry
+    from morlbench.cli.tables import Col, emit
     from morlbench.core.config import describe
 
-    cls = registry.load(algo)
-    table = Table(title=f"{algo} config (--set key=value)", show_lines=False)
-    for col in ("key", "type", "default", "description"):
-        table.add_column(col, overflow="fold")
-    for row in describe(cls.Config):
-        table.add_row(*row)
-    common.console().print(table)
+    cols = (Col("key", ident=True), Col("type", drop=2), Col("default", drop=1), Col("description", fold=True))
+    emit(cols, [list(row) for row in describe(registry.load(algo).Config)],
+         title=f"{algo} config (--set key=value)")
 
 
 @app.command("run")
@@ -67,8 +63,16 @@ def run(
     ref_point: Optional[str] = typer.Option(  # noqa: UP045
         None, "--ref-point", help="HV reference point, e.g. 0,-50 (for envs without one).", rich_help_panel=_EVAL
     ),
-    eval_prefs: int = typer.Option(500, help="Preferences of the final evaluation.", rich_help_panel=_EVAL),
-    eval_episodes: int = typer.Option(5, help="Episodes per preference (reset seeds 0..E-1).", rich_help_panel=_EVAL),
+    eval_protocol: Optional[str] = typer.Option(  # noqa: UP045
+        None, help="Evaluation protocol: full (500 λ × 5 episodes) or smoke (reduced, seconds); "
+        "default: smoke for the smoke budget, full otherwise.", rich_help_panel=_EVAL,
+    ),
+    eval_prefs: Optional[int] = typer.Option(  # noqa: UP045
+        None, help="Preferences of the final evaluation (default: the protocol's).", rich_help_panel=_EVAL
+    ),
+    eval_episodes: Optional[int] = typer.Option(  # noqa: UP045
+        None, help="Episodes per preference, reset seeds 0..E-1 (default: the protocol's).", rich_help_panel=_EVAL
+    ),
     eval_every: Optional[int] = typer.Option(  # noqa: UP045
         None, help="Env steps between learning-curve evaluations (0: none).", rich_help_panel=_EVAL
     ),
@@ -121,6 +125,7 @@ def run(
         ref_point=parse_ref_point(ref_point),
         eval_prefs=eval_prefs,
         eval_episodes=eval_episodes,
+        eval_protocol=eval_protocol,
         eval_every=eval_every,
         curve_prefs=curve_prefs,
         curve_episodes=curve_episodes,

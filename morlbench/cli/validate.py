@@ -26,6 +26,9 @@ def validate(
 
     Example: morlbench validate smoke
     """
+    root = Path(ctx.obj.results)
+    if root.exists() and not root.is_dir():
+        common.fail_usage(f"results root {root} is not a directory")
     problems: list[list[str]] = []
     notes: list[list[str]] = []
     _check_configs(problems)

@@ -2,7 +2,8 @@
 off-policy algorithm.
 
 ``terminated`` is stored, never ``terminated or truncated``: a time-limit truncation is not a
-terminal state (PD-MORL gets this wrong, reference/baselines.md §3.1).
+terminal state (the official PD-MORL code treats gym's ``done``, time-limit truncation included, as
+terminal).
 """
 
 from __future__ import annotations

@@ -188,20 +188,53 @@ def parse_assignments(items: Iterable[str]) -> dict[str, Any]:
     for item in items:
         key, sep, text = item.partition("=")
         key = key.strip()
-        if not sep or not key or not key.replace("_", "").replace(".", "").isalnum():
+        if not sep or not key or not key.replace("_", "").replace(".", "").replace("-", "").isalnum():
             raise ConfigError(f"malformed --set {item!r}: expected key=value, e.g. --set lr=3e-4")
         out[key] = parse_literal(text.strip())
     return out
 
 
+def closest_key(word: str, keys: Iterable[str]) -> str | None:
+    """The key a mistyped ``word`` most likely meant, or ``None`` when none is close.
+
+    In order: the same key in another case or with ``-`` / ``_`` / no separators
+    (``Z_DIM``, ``z-dim``, ``zdim`` -> ``z_dim``); a key spelt by the word's initials or whose
+    initials spell the word (``learning_rate`` -> ``lr``); a key starting with the word or the word
+    starting with it (``hidden`` -> ``hidden_dim``); the closest spelling (``log_evry`` -> ``log_every``).
+    """
+    keys = list(keys)
+
+    def norm(text: str) -> str:
+        return text.lower().replace("-", "").replace("_", "")
+
+    def initials(text: str) -> str:
+        parts = [p for p in text.lower().replace("-", "_").split("_") if p]
+        return "".join(p[0] for p in parts) if len(parts) > 1 else ""
+
+    low = word.lower().replace("-", "_")
+    for match in (
+        lambda k: k.lower() == low,
+        lambda k: norm(k) == norm(word),
+        lambda k: bool(initials(word)) and k.lower() == initials(word),
+        lambda k: bool(initials(k)) and initials(k) == low,
+        lambda k: len(low) >= 3 and (k.lower().startswith(low) or low.startswith(k.lower())),
+    ):
+        hits = [k for k in keys if match(k)]
+        if len(hits) == 1:
+            return hits[0]
+    by_lower = {k.lower(): k for k in keys}
+    hit = difflib.get_close_matches(low, list(by_lower), n=1, cutoff=0.6)
+    return by_lower[hit[0]] if hit else None
+
+
 def replace(cfg: Any, overrides: Mapping[str, Any], *, source: str = "--set") -> Any:
-    """A copy of ``cfg`` with type-checked overrides; unknown keys fail with a close match."""
+    """A copy of ``cfg`` with type-checked overrides; unknown keys fail with the closest key."""
     infos = {f.name: f for f in fields(cfg)}
     checked: dict[str, Any] = {}
     for key, value in overrides.items():
         if key not in infos:
-            hint = difflib.get_close_matches(key, list(infos), n=1)
-            extra = f"; did you mean {hint[0]!r}?" if hint else ""
+            hint = closest_key(key, infos)
+            extra = f"; did you mean {hint!r}?" if hint else ""
             raise ConfigError(
                 f"{source}: unknown key {key!r} for {type(cfg).__module__.rsplit('.', 1)[-1]}{extra} "
                 f"(valid keys: {', '.join(sorted(infos))})"
@@ -244,6 +277,7 @@ def describe(cls: type) -> list[tuple[str, str, str, str]]:
 __all__ = [
     "ConfigError",
     "FieldInfo",
+    "closest_key",
     "describe",
     "field_docs",
     "fields",

@@ -1,10 +1,9 @@
 """Vector-critic DQN core: a preference-conditioned Q(s, w) ∈ ℝ^{|A|×d} and its helpers.
 
-Shared by Envelope, GPI-LS/PD (discrete), PD-MORL (discrete) and SFOLS-DQN
-(reference/baselines.md §2). Greedy actions maximise the scalarised value wᵀQ(s, a, w). The
-target rules live here as pure functions on tensors so tests can check them on hand-made Q
-tables: :func:`envelope_target` (the envelope over actions and sampled preferences) and
-:func:`scalarised_greedy_target` (plain double-DQN style, greedy by wᵀQ).
+Shared by Envelope, GPI-LS/PD (discrete), PD-MORL (discrete) and SFOLS-DQN. Greedy actions
+maximise the scalarised value wᵀQ(s, a, w). The target rules live here as pure functions on
+tensors so tests can check them on hand-made Q tables: :func:`envelope_target` (the envelope over
+actions and sampled preferences) and :func:`scalarised_greedy_target` (plain double-DQN style, greedy by wᵀQ).
 
 Shapes: ``n`` batch rows, ``A`` actions, ``d`` objectives, ``K`` candidate preferences.
 """
@@ -86,7 +85,7 @@ def gather_actions(q: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
 def envelope_target(
     q_online: torch.Tensor, q_target: torch.Tensor, pref: torch.Tensor, candidates: torch.Tensor
 ) -> torch.Tensor:
-    """The envelope bootstrap vector Q_target(s', a*, w*) (Yang et al. 2019; reference/baselines.md §3.4).
+    """The envelope bootstrap vector Q_target(s', a*, w*) (Yang, Sun & Narasimhan, NeurIPS 2019).
 
     (a*, w*) = argmax over actions a and candidate preferences w' ∈ W' of
     wᵀQ_online(s', a, w'), scalarised by the row's own preference w; the returned vector is the

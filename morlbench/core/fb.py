@@ -1,7 +1,8 @@
 """Forward-backward (FB) representations: the networks, losses and z inference shared by ``fb`` and
-``morl-fb`` (STYLE principle 3).
+``morl-fb`` (code two algorithms need lives in ``morlbench.core``).
 
-Conventions (reference/morl-fb.md §1–§3, §6, §11). ``F(s, a, z) ∈ ℝ^{d_z}`` has twin heads and is
+Conventions (the official MORL-FB code, github.com/rl-bandits-lab/MORL-FB, and controllable_agent's
+FB agents). ``F(s, a, z) ∈ ℝ^{d_z}`` has twin heads and is
 returned stacked, shape ``(2, N, d_z)`` (discrete: ``(2, N, d_z, |A|)``); ``B(x) ∈ ℝ^{d_z}`` is
 normalised so every row has norm √d_z; ``M_k = F_k·Bᵀ`` approximates the successor measure and
 ``Q_k = F_kᵀz``. A shared ``z`` may be passed as one row ``(1, d_z)``: the first layer that sees it
@@ -124,7 +125,7 @@ def to_sphere(x: torch.Tensor) -> torch.Tensor:
 
 class ForwardMap(nn.Module):
     """Continuous F(s, a, z): two preprocessing branches (s‖a and s‖z), concatenated, twin heads
-    Linear(2F_d, H) → ReLU → Linear(H, d_z). No output normalisation (morl-fb.md §1)."""
+    Linear(2F_d, H) → ReLU → Linear(H, d_z). No output normalisation (as the official code)."""
 
     def __init__(self, obs_dim: int, action_dim: int, z_dim: int, hidden: int, feature: int,
                  *, layernorm: bool) -> None:
@@ -248,7 +249,8 @@ def twin_min(x: torch.Tensor) -> torch.Tensor:
 
 
 def copy_frozen(net: nn.Module) -> nn.Module:
-    """A target network: a copy of ``net`` (morl-fb.md §9 item 6) that takes no gradients."""
+    """A target network: a copy of ``net`` that takes no gradients (the official MORL-FB code starts its
+    targets from fresh random weights instead; controllable_agent copies, as here)."""
     target = copy.deepcopy(net)
     target.requires_grad_(False)
     return target
@@ -278,7 +280,7 @@ def frozen(module: nn.Module) -> Iterator[None]:
 
 def measure_loss(f: torch.Tensor, b: torch.Tensor, target_m: torch.Tensor,
                  discount: torch.Tensor) -> tuple[torch.Tensor, ...]:
-    """The FB measure loss, summed over the twin heads (morl-fb.md §2; ``eq:measure_loss`` × ½).
+    """The FB measure loss, summed over the twin heads (the MORL-FB paper's measure loss × ½, as the code).
 
     With M_k = F_k·Bᵀ: Σ_k [ ½·mean_{i≠j}(M_k[i,j] − discount_i·target_M[i,j])² − mean_i M_k[i,i] ].
     The diagonal is computed row by row (F_k,i·B_i) rather than read off M, which keeps the backward
@@ -413,7 +415,8 @@ def infer_z_per_pref(
     """One z per preference row from one inference sample (PG-Explore, batched).
 
     z_m = √d_z·normalise((1/n)·Σ_i f_{λ_m}(r_i)·B(x_i[, λ_m])), every reward paired with its own
-    transition's input (morl-fb.md §9 item 11: the official batched version misaligns them).
+    transition's input (the official discrete batched version tiles the inputs with ``repeat`` where
+    ``repeat_interleave`` was needed, and so pairs rewards with other transitions' B).
 
     When B takes λ, B(x_i, λ_m) is needed for every (m, i) pair; identical rows of ``x`` (frequent
     in grid worlds) are evaluated once and their weights summed, which is exact.

@@ -19,6 +19,52 @@ def orthogonal_init_(module: nn.Module, gain: float = 1.0) -> nn.Module:
     return module
 
 
+def xavier_normal_init_(module: nn.Module) -> nn.Module:
+    """Xavier-normal weights and zero biases on every Linear of ``module``, in place (PD-MORL's init)."""
+    for m in module.modules():
+        if isinstance(m, nn.Linear):
+            nn.init.xavier_normal_(m.weight)
+            if m.bias is not None:
+                nn.init.zeros_(m.bias)
+    return module
+
+
+class SeededDropout(nn.Module):
+    """Dropout whose masks come from an explicit ``torch.Generator`` (``generator``), so training
+    with dropout stays reproducible and resumable; active only in training mode.
+
+    The generator is attached after construction (:func:`set_dropout_generator`), so a network
+    can be deep-copied (a target network) before the copies share one stream. Without a generator
+    it falls back to ``F.dropout`` (the global RNG).
+    """
+
+    def __init__(self, p: float) -> None:
+        super().__init__()
+        if not 0.0 <= p < 1.0:
+            raise ValueError(f"dropout probability must be in [0, 1), got {p}")
+        self.p = float(p)
+        self.generator: torch.Generator | None = None
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if not self.training or self.p == 0.0:
+            return x
+        if self.generator is None:
+            return nn.functional.dropout(x, self.p, training=True)
+        keep = torch.rand(x.shape, generator=self.generator, dtype=x.dtype, device=x.device) >= self.p
+        return x * keep / (1.0 - self.p)
+
+    def extra_repr(self) -> str:
+        return f"p={self.p}"
+
+
+def set_dropout_generator(module: nn.Module, generator: torch.Generator | None) -> nn.Module:
+    """Give every :class:`SeededDropout` inside ``module`` the stream ``generator``."""
+    for m in module.modules():
+        if isinstance(m, SeededDropout):
+            m.generator = generator
+    return module
+
+
 def mlp(
     in_dim: int,
     hidden: Sequence[int],
@@ -26,22 +72,27 @@ def mlp(
     *,
     activation: Callable[[], nn.Module] = nn.ReLU,
     layernorm: bool = False,
+    dropout: float = 0.0,
     out_activation: Callable[[], nn.Module] | None = None,
 ) -> nn.Sequential:
-    """Linear → [LayerNorm] → activation stacks, then an optional output Linear.
+    """Linear → [Dropout] → [LayerNorm] → activation stacks, then an optional output Linear.
 
     Args:
         in_dim: input size.
         hidden: hidden widths, e.g. ``(256, 256)``.
         out_dim: output size; ``None`` ends after the last hidden activation.
         activation: hidden activation factory.
-        layernorm: LayerNorm after each hidden Linear, before the activation.
+        layernorm: LayerNorm after each hidden Linear (and dropout), before the activation.
+        dropout: probability of a :class:`SeededDropout` after each hidden Linear (0: none), the
+            order of morl-baselines' ``mlp`` (Linear, Dropout, LayerNorm, activation).
         out_activation: optional activation after the output Linear.
     """
     layers: list[nn.Module] = []
     last = in_dim
     for width in hidden:
         layers.append(nn.Linear(last, width))
+        if dropout > 0.0:
+            layers.append(SeededDropout(dropout))
         if layernorm:
             layers.append(nn.LayerNorm(width))
         layers.append(activation())

@@ -1,6 +1,6 @@
 """Prioritized replay: a sum tree over the seeded ring buffer of ``core/buffers.py``.
 
-reference/baselines.md §2: transitions are drawn with probability proportional to their stored
+As in morl-baselines' ``PrioritizedReplayBuffer``: transitions are drawn with probability proportional to their stored
 priority; a new transition gets the running maximum priority; there are **no
 importance-sampling weights** (no β) in any of the baselines that use it (Envelope, GPI-LS/PD,
 SFOLS-reacher). The algorithm computes the priority itself, with its own rule and exponent α:
@@ -104,12 +104,12 @@ class SumTree:
 
 
 def offset_priority(td: np.ndarray, offset: float, alpha: float) -> np.ndarray:
-    """Envelope's priority ``(|td| + offset)^α`` (reference/baselines.md §2)."""
+    """Envelope's priority ``(|td| + offset)^α`` (morl-baselines ``envelope.py``)."""
     return (np.abs(np.asarray(td, dtype=np.float64)) + offset) ** alpha
 
 
 def clipped_priority(td: np.ndarray, min_priority: float, alpha: float) -> np.ndarray:
-    """GPI-LS/PD's priority ``max(|td|, min_p)^α`` (reference/baselines.md §2)."""
+    """GPI-LS/PD's priority ``max(|td|, min_p)^α`` (morl-baselines ``gpi_pd.py``)."""
     return np.maximum(np.abs(np.asarray(td, dtype=np.float64)), min_priority) ** alpha
 
 

@@ -8,13 +8,14 @@ preference) pairs, and ``state_dict`` / ``load_state_dict`` for exact resumption
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar, Literal, Protocol, runtime_checkable
 
 import numpy as np
 
 from morlbench.core.seeding import SeedBundle
+from morlbench.core.termination import TerminationRule
 
 ActionKind = Literal["discrete", "continuous"]
 
@@ -39,6 +40,19 @@ class EnvInfo:
             have their own ``gamma`` in their config.
         max_episode_steps: time limit of an episode.
         objective_names: one name per objective, in reward-vector order.
+        known_front: the env's known Pareto front of γ-discounted returns as a function of γ,
+            ``known_front(gamma) -> (m, d)``; ``known_front(1.0)`` is the frozen undiscounted
+            front the metrics use. ``None`` where no front is known (MuJoCo tasks). Only
+            algorithms whose reference uses the true front (PD-MORL's interpolator on DST and
+            Fruit Tree) read it.
+        termination: the env's rule for ``terminated`` (``morlbench.core.termination``), from
+            its spec; ``None`` where the spec records none. Model-based methods (GPI-PD) judge
+            imagined transitions with it.
+        max_return: an upper bound of each objective's undiscounted episode return, ``inf``
+            where the reward has none, from the spec; ``None``: unknown. PCN clips its desired
+            returns to it.
+        return_scale: the magnitude of each objective's undiscounted episode return, from the
+            spec; ``None``: unknown. PCN scales its command inputs by it.
     """
 
     name: str
@@ -51,6 +65,10 @@ class EnvInfo:
     gamma: float
     max_episode_steps: int
     objective_names: tuple[str, ...]
+    known_front: Callable[[float], np.ndarray] | None = None
+    termination: TerminationRule | None = None
+    max_return: tuple[float, ...] | None = None
+    return_scale: tuple[float, ...] | None = None
 
     @property
     def obs_dim(self) -> int:
@@ -108,11 +126,19 @@ class Algorithm(Protocol):
 
     The constructor never touches an environment beyond ``env.make``; ``train`` is a
     generator that takes environment steps until exactly ``until_env_step`` training steps
-    have been taken in total (over all calls), yielding ``train/*`` diagnostics at safe
-    points. A *safe point* is one where ``state_dict()`` captures everything needed to
-    continue bit-identically: the harness may stop iterating at any yield, checkpoint and
-    later resume in a new process. Algorithms never print, log to files or evaluate
+    have been taken in total (over all calls), yielding at *safe points*: points where
+    ``state_dict()`` captures everything needed to continue bit-identically. The harness may
+    stop iterating at any yield, checkpoint and later resume in a new process, so ``train``
+    yields at every safe point, at least once per gradient update (once per env step while
+    there is no update yet): an empty dict ``{}`` when there is nothing to log, and the
+    averaged ``train/*`` diagnostics every ``log_every`` steps (the harness writes a train-log
+    row only for a non-empty dict). That is how Ctrl-C, SIGTERM and a cluster's preemption
+    signal take effect within one update. Algorithms never print, log to files or evaluate
     themselves.
+
+    An algorithm may also provide ``warmup_steps`` (an ``int`` attribute or property): the env
+    steps before its first update. The harness uses it only to label its progress bar and to
+    leave the fast warm-up out of its time estimates.
     """
 
     Config: ClassVar[type]

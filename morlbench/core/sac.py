@@ -1,6 +1,6 @@
 """Vector-critic SAC core: tanh-Gaussian actor, twin vector critic, and the losses as pure functions.
 
-Shared by CAPQL, Q-Pensieve and MORL/D's MOSAC (reference/baselines.md §2). The actor and the
+Shared by CAPQL, Q-Pensieve and MORL/D's MOSAC. The actor and the
 critics take the preference as an input (``pref_dim = d``), or none (``pref_dim = 0``, MOSAC's
 single-weight policies). The critic returns one value vector in ℝ^d per twin; the entropy term
 is subtracted from **every** objective component of the target (CAPQL, Q-Pensieve). The two
@@ -124,6 +124,8 @@ class VectorCritic(nn.Module):
         reward_dim: output size ``d``.
         hidden: hidden widths of each critic.
         n_critics: number of twins ``K``.
+        layernorm: LayerNorm in every hidden layer (GPI-LS/PD's critics).
+        dropout: dropout probability in every hidden layer (``morlbench.core.nets.SeededDropout``).
     """
 
     def __init__(
@@ -134,12 +136,18 @@ class VectorCritic(nn.Module):
         reward_dim: int,
         hidden: Sequence[int],
         n_critics: int = 2,
+        *,
+        layernorm: bool = False,
+        dropout: float = 0.0,
     ) -> None:
         super().__init__()
         if n_critics < 1:
             raise ValueError("n_critics must be at least 1")
         in_dim = obs_dim + action_dim + pref_dim
-        self.nets = nn.ModuleList(orthogonal_init_(mlp(in_dim, hidden, reward_dim)) for _ in range(n_critics))
+        self.nets = nn.ModuleList(
+            orthogonal_init_(mlp(in_dim, hidden, reward_dim, layernorm=layernorm, dropout=dropout))
+            for _ in range(n_critics)
+        )
 
     def forward(
         self, obs: torch.Tensor, action: torch.Tensor, pref: torch.Tensor | None = None

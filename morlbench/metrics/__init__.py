@@ -1,4 +1,4 @@
-"""Pure multi-objective metrics (maximisation convention), ``shared/reference/evaluation.md`` §3.
+"""Pure multi-objective metrics (maximisation convention); definitions in docs/metrics.md.
 
 Point-set functions take ``points: ndarray[n, d]``; per-run functions take ``returns: ndarray[n_prefs,
 n_episodes, d]`` with ``prefs: ndarray[n_prefs, d]``, compute the statistic per episode index over the

@@ -1,4 +1,4 @@
-"""Per-run statistics over a preference set (``shared/reference/evaluation.md`` §3).
+"""Per-run statistics over a preference set (definitions: docs/metrics.md).
 
 Data contract, for one run at one evaluation step:
 
@@ -53,19 +53,26 @@ def _mean_over_prefs_then_episodes(values: FloatArray) -> float:
 def _best_scalarised(points: FloatArray, prefs: FloatArray) -> FloatArray:
     """``max_j λᵀ points[j, i]`` for every ``λ`` and episode ``i``.
 
+    The max runs over each episode's non-dominated points only. That is exact, not an approximation: for
+    ``λ >= 0`` and ``q >= p`` componentwise, every product ``λ_k·q_k >= λ_k·p_k`` and every partial sum of
+    :func:`dot_last`'s fixed order is at least as large (IEEE rounding is monotone), so a dominated point
+    never holds a strictly larger value than a point that dominates it.
+
     Args:
         points: ``ndarray[n_points, n_episodes, d]``.
-        prefs: ``ndarray[n_prefs, d]``.
+        prefs: ``ndarray[n_prefs, d]``, rows on the simplex (non-negative).
 
     Returns:
         ``ndarray[n_prefs, n_episodes]``.
     """
-    n_points, n_episodes, _ = points.shape
-    block = max(1, _BLOCK_ELEMENTS // (n_points * n_episodes))
+    n_episodes = points.shape[1]
     out = np.empty((prefs.shape[0], n_episodes))
-    for start in range(0, prefs.shape[0], block):
-        lam = prefs[start : start + block, None, None, :]
-        out[start : start + block] = dot_last(lam, points[None, :, :, :]).max(axis=1)
+    for i in range(n_episodes):
+        candidates = non_dominated(points[:, i, :])
+        block = max(1, _BLOCK_ELEMENTS // len(candidates))
+        for start in range(0, prefs.shape[0], block):
+            lam = prefs[start : start + block, None, :]
+            out[start : start + block, i] = dot_last(lam, candidates[None, :, :]).max(axis=1)
     return out
 
 

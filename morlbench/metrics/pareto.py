@@ -1,10 +1,12 @@
 """Point-set indicators: Pareto filter, hypervolume, sparsity, IGD.
 
 All functions use the maximisation convention on ``points: ndarray[n, d]`` (one point per row). Definitions:
-``shared/reference/evaluation.md`` §3.
+docs/metrics.md.
 """
 
 from __future__ import annotations
+
+import functools
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -15,6 +17,9 @@ from morlbench.metrics._checks import FloatArray, as_points, as_vector
 
 # Upper bound on the elements of one pairwise-comparison block in ``non_dominated``.
 _BLOCK_ELEMENTS = 1 << 22
+# Point sets whose non-dominated subsets are kept: the per-run metrics ask for the same episode's front
+# several times (EUM, MUL, cardinality, HV, sparsity), so each is computed once.
+_FRONT_CACHE_SIZE = 64
 
 
 def non_dominated(points: ArrayLike) -> FloatArray:
@@ -33,7 +38,31 @@ def non_dominated(points: ArrayLike) -> FloatArray:
     Raises:
         ValueError: If ``points`` is not 2-D or holds non-finite values.
     """
-    pts = np.unique(as_points(points), axis=0)
+    pts = np.ascontiguousarray(as_points(points))
+    return _front_of(pts.shape, pts.tobytes()).copy()
+
+
+@functools.lru_cache(maxsize=_FRONT_CACHE_SIZE)
+def _front_of(shape: tuple[int, int], data: bytes) -> FloatArray:
+    """:func:`non_dominated` of the float64 points in ``data`` (cached by value; callers get copies)."""
+    pts = _distinct_sorted(np.frombuffer(data, dtype=np.float64).reshape(shape))
+    front = _non_dominated_sorted(pts)
+    front.setflags(write=False)
+    return front
+
+
+def _distinct_sorted(pts: FloatArray) -> FloatArray:
+    """The distinct rows in ascending lexicographic order (``np.unique(pts, axis=0)``, by one lexsort)."""
+    if len(pts) <= 1:
+        return pts.copy()
+    ordered = pts[np.lexsort(pts.T[::-1])]
+    keep = np.ones(len(ordered), dtype=bool)
+    keep[1:] = np.any(ordered[1:] != ordered[:-1], axis=1)
+    return ordered[keep]
+
+
+def _non_dominated_sorted(pts: FloatArray) -> FloatArray:
+    """The non-dominated rows of distinct, lexicographically sorted points."""
     n, d = pts.shape
     if n <= 1:
         return pts
@@ -102,7 +131,9 @@ def hv(points: ArrayLike, ref: ArrayLike) -> float:
     Raises:
         ValueError: On a shape mismatch or non-finite values.
     """
-    front = non_dominated(strictly_dominating(points, ref))
+    # The same set as non_dominated(strictly_dominating(points, ref)): a point above ref is dominated only
+    # by points above ref. This order shares the cached front of the whole set.
+    front = strictly_dominating(non_dominated(points), ref)
     if front.shape[0] == 0:
         return 0.0
     r = np.asarray(ref, dtype=np.float64)
@@ -127,7 +158,7 @@ def front_sparsity(points: ArrayLike, ref: ArrayLike) -> float:
     Raises:
         ValueError: On a shape mismatch or non-finite values.
     """
-    front = non_dominated(strictly_dominating(points, ref))
+    front = strictly_dominating(non_dominated(points), ref)  # as in hv
     n = front.shape[0]
     if n < 2:
         return 0.0

@@ -70,9 +70,12 @@ def test_train_act_and_budget(name, env):
     assert handle.counter.steps == STEPS, "train() must stop exactly at until_env_step"
     assert diags, "train() yields diagnostics"
     assert all(k.startswith("train/") for d in diags for k in d)
+    handle.counter.allowance = STEPS + 5  # exactly 5 more steps allowed: all of them taken, not one more
+    drain(algo, STEPS + 5)
+    assert handle.counter.steps == STEPS + 5
     with pytest.raises(BudgetExceeded):
-        handle.counter.allowance = STEPS + 5
-        drain(algo, STEPS + 10)
+        drain(algo, STEPS + 6)
+    assert handle.counter.steps == STEPS + 5, "the refused step is not counted"
     obs, prefs = probe(handle)
     actions = np.asarray(algo.act(obs, prefs))
     info = handle.info

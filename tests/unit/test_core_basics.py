@@ -67,7 +67,7 @@ def test_cone_stays_within_its_angle():
     w0 = np.ones(2) / np.sqrt(2)
     cos = (x @ w0) / np.linalg.norm(x, axis=1)
     assert np.degrees(np.arccos(np.clip(cos, -1, 1))).max() <= 22.5 + 1e-9
-    assert 0.28 < x[:, 0].min() < 0.31 and 0.69 < x[:, 0].max() < 0.72  # baselines.md §3.3 pitfall 1
+    assert 0.28 < x[:, 0].min() < 0.31 and 0.69 < x[:, 0].max() < 0.72  # CAPQL's 22.5° cone: w₁ ∈ [0.29, 0.71]
 
 
 def test_grids_and_constrained_set():

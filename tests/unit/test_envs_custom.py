@@ -1,4 +1,4 @@
-"""Custom MORL-FB envs: ids, dimensions, reward components against reference/environments.md §2–3, §6."""
+"""Custom MORL-FB envs: ids, dimensions, reward components and termination against the official MORL-FB classes."""
 
 import pickle
 

@@ -17,14 +17,16 @@ def _policy(n_actions: int):
     return act
 
 
-def _manual(spec, act, prefs, episodes, gamma):
+def _manual(spec, act, prefs, episodes, gamma, *, seeds=None, max_steps=None):
+    """One fresh env per (λ, episode e), reset with seed ``seeds[e]`` (default e), stepped to its end."""
+    seeds = list(range(episodes)) if seeds is None else list(seeds)
     out_g = np.zeros((len(prefs), episodes, spec.reward_dim))
     out_d = np.zeros_like(out_g)
     lengths = np.zeros((len(prefs), episodes), dtype=int)
     for i, lam in enumerate(prefs):
         for e in range(episodes):
             env = envs.make(spec)
-            obs, _ = env.reset(seed=e)
+            obs, _ = env.reset(seed=seeds[e])
             t = 0
             while True:
                 a = act(np.asarray(obs, np.float32)[None], lam[None].astype(np.float32))[0]
@@ -32,7 +34,7 @@ def _manual(spec, act, prefs, episodes, gamma):
                 out_g[i, e] += r
                 out_d[i, e] += gamma**t * np.asarray(r, float)
                 t += 1
-                if term or trunc:
+                if term or trunc or t == max_steps:
                     break
             lengths[i, e] = t
     return out_g, out_d, lengths
@@ -50,6 +52,28 @@ def test_matches_manual_rollout_on_dst(width):
     np.testing.assert_array_equal(res.lengths, lengths)
     assert res.env_steps == lengths.sum()
     assert res.returns.shape == (6, 2, 2)
+
+
+def _hopper_policy(obs: np.ndarray, lam: np.ndarray) -> np.ndarray:
+    # deterministic and row-independent, but sensitive to the reset noise through the observation
+    return np.tanh(-obs[:, 5:8] * 2.0 + lam * 0.3).astype(np.float32)  # falls after 21-30 steps
+
+
+@pytest.mark.parametrize(("width", "seeds"), [(2, None), (500, None), (3, [5, 0, 11])])
+def test_matches_manual_rollout_on_stochastic_hopper(width, seeds):
+    """Hopper's reset noise depends on the seed: episode e must be reset with seed e (or reset_seeds[e])."""
+    spec = envs.resolve("hopper3d")
+    prefs = envs.eval_prefs(spec)[:3]
+    kw = {} if seeds is None else {"reset_seeds": np.array(seeds)}
+    res = evaluate(_hopper_policy, lambda: envs.make(spec), prefs, 3, gamma=0.9, max_episode_steps=80,
+                   width=width, **kw)
+    g, d, lengths = _manual(spec, _hopper_policy, prefs, 3, 0.9, seeds=seeds, max_steps=80)
+    np.testing.assert_array_equal(res.lengths, lengths)
+    np.testing.assert_allclose(res.returns, g, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(res.disc_returns, d, rtol=1e-12, atol=1e-12)
+    assert res.env_steps == lengths.sum()
+    assert len(np.unique(lengths)) > 1, "the policy should end episodes at different times (pool reuse)"
+    assert len(np.unique(g[0, :, 0])) == 3, "the three reset seeds give three different returns"
 
 
 def test_width_does_not_change_results_on_mujoco():

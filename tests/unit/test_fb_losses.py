@@ -117,7 +117,8 @@ def test_pg_explore_linear_matches_formula():
 
 
 def test_pg_explore_per_row_pairs_each_reward_with_its_own_state():
-    """Bug #11 (morl-fb.md §9) not reproduced: z_m uses B(x_i, λ_m) with r_i, duplicates folded exactly."""
+    """The official discrete batch misalignment is not reproduced: z_m uses B(x_i, λ_m) with r_i, duplicates folded
+    exactly."""
     torch.manual_seed(0)
     backward = fb.BackwardMap((2, 2), 4, 8, arch="discrete")
     x = t([[0, 1], [2, 3], [0, 1], [4, 4], [2, 3]])  # repeated rows exercise the dedup

@@ -1,4 +1,4 @@
-"""Tests of morlbench.metrics: hand-computed fixtures (evaluation.md §7) and Hypothesis properties."""
+"""Tests of morlbench.metrics: hand-computed fixtures (docs/metrics.md) and Hypothesis properties."""
 
 from __future__ import annotations
 

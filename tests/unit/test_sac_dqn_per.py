@@ -257,7 +257,7 @@ def test_cone_sampler_angles(d):
     angles = _angle_deg(w)
     assert angles.max() <= 22.5 + 1e-6 and angles.max() > 21.0
     assert (w > 0).all()
-    if d == 2:  # the cone covers only w₁ ∈ [0.29, 0.71] (reference/baselines.md §3.3 pitfall 1)
+    if d == 2:  # the cone covers only w₁ ∈ [0.29, 0.71] (never the simplex edges)
         assert w[:, 0].min() >= 0.5 - math.tan(math.radians(22.5)) / 2 - 1e-9
         assert w[:, 0].max() <= 0.5 + math.tan(math.radians(22.5)) / 2 + 1e-9
     assert _angle_deg(weights.cone(np.random.default_rng(1), d, 500, angle_deg=5.0)).max() <= 5.0 + 1e-6

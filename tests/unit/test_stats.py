@@ -1,4 +1,4 @@
-"""Tests of morlbench.stats: rliable fixtures, seeding (evaluation.md §5 pitfall 1), the ragged bootstrap."""
+"""Tests of morlbench.stats: rliable fixtures, seeding (rliable ignores random_state), the ragged bootstrap."""
 
 from __future__ import annotations
 
@@ -239,9 +239,59 @@ def test_performance_profile_matches_rliable() -> None:
         assert profile.shape == low.shape == high.shape == taus.shape
         with S.seeded_global_numpy(S._derive_seed(0, "profile", algo)):
             ref, ref_ci = library.create_performance_profile({algo: scores[algo]}, taus, reps=500)
-        np.testing.assert_allclose(profile, ref[algo])
-        np.testing.assert_allclose(low, ref_ci[algo][0])
-        np.testing.assert_allclose(high, ref_ci[algo][1])
+        # The vectorised path draws rliable's own resamples: identical, not merely close.
+        np.testing.assert_array_equal(profile, ref[algo])
+        np.testing.assert_array_equal(low, ref_ci[algo][0])
+        np.testing.assert_array_equal(high, ref_ci[algo][1])
+
+
+def _loop_profile(scores: np.ndarray, taus: np.ndarray, seed: int, reps: int) -> tuple:
+    """The per-replicate profile bootstrap the report used before: rliable's loop, or the own ragged one."""
+    from rliable import library
+
+    algo_seed = S._derive_seed(seed, "profile", "a")
+    if np.isnan(scores).any():
+
+        def batched(tasks):
+            return np.mean(np.concatenate(tasks, axis=1)[:, :, None] > taus[None, None, :], axis=1)
+
+        return S._stratified_bootstrap(
+            scores, batched, reps=reps, confidence=0.95, rng=np.random.default_rng(algo_seed), width=taus.size
+        )
+    with S.seeded_global_numpy(algo_seed):
+        points, cis = library.get_interval_estimates(
+            {"a": scores},
+            lambda x: np.mean(x.reshape(-1)[:, None] > taus[None, :], axis=0),
+            method="percentile",
+            task_bootstrap=False,
+            reps=reps,
+            confidence_interval_size=0.95,
+        )
+    return points["a"], cis["a"][0], cis["a"][1]
+
+
+@pytest.mark.parametrize("ragged", [False, True])
+@pytest.mark.parametrize(("n_runs", "n_tasks"), [(1, 3), (3, 1), (5, 4)])
+def test_performance_profile_vectorised_equals_the_loop(monkeypatch, ragged, n_runs, n_tasks) -> None:
+    scores = np.round(_scores(11, n_runs=n_runs, n_tasks=n_tasks), 0)  # rounding makes ties with taus
+    if ragged:
+        scores = np.vstack([scores, np.full((1, n_tasks), np.nan)])
+        scores[-1, 0] = 60.0  # one task has an extra run, the others a NaN
+    taus = np.linspace(0.0, 100.0, 41)
+    # Small blocks, several per call: the draws must still come in the loop's order (the ragged loop's
+    # order depends on its block size, so both use the same one).
+    monkeypatch.setattr(S, "_BLOCK_ELEMENTS", 997)
+    monkeypatch.setattr(S, "_CACHE_ELEMENTS", 997)
+    expected = _loop_profile(scores, taus, seed=5, reps=300)
+    from rliable import library
+
+    def no_loop(*args, **kwargs):
+        raise AssertionError("performance_profile must not take rliable's per-replicate loop")
+
+    monkeypatch.setattr(library, "get_interval_estimates", no_loop)
+    got = S.performance_profile({"a": scores}, taus, seed=5, reps=300)["a"]
+    for mine, theirs in zip(got, expected, strict=True):
+        np.testing.assert_array_equal(mine, theirs)
 
 
 def test_performance_profile_ragged() -> None:
@@ -269,3 +319,45 @@ def test_backends_agree_and_bad_backend_fails() -> None:
         assert abs(own[m]["a"][2] - rl[m]["a"][2]) <= 0.15 * width + 1e-12
     with pytest.raises(ValueError, match="backend"):
         S.interval_estimates(scores, seed=0, reps=10, backend="nope")
+
+
+def test_probability_of_improvement_replicates_equal_the_pairwise_products(monkeypatch) -> None:
+    # The pooled computation against the plain pairwise one it replaces: c_aᵀ C_ab c_b per task, in float32,
+    # summed in float64. Exact integer arithmetic makes the two bit-identical, ties and ragged tasks included.
+    scores = {"a": np.round(_scores(1), -1), "b": np.round(_scores(2, n_runs=3, shift=10.0), -1), "c": _scores(3)}
+    scores["a"][4, 1] = np.nan
+    columns = {name: S._task_columns(v) for name, v in scores.items()}
+    counts = {
+        name: S._resample_counts(cols, 700, np.random.default_rng(S._derive_seed(4, "poi", name)))
+        for name, cols in columns.items()
+    }
+    monkeypatch.setattr(S, "_CACHE_ELEMENTS", 1000)  # several replicate blocks
+    got = S._poi_replicates(columns, counts, 700)
+    assert list(got) == [("a", "b"), ("a", "c"), ("b", "c")]
+    for (x, y), boot in got.items():
+        expected = np.zeros(700)
+        for xa, xb, ca, cb in zip(columns[x], columns[y], counts[x], counts[y], strict=True):
+            kernel = S._poi_matrix(xa, xb)
+            expected += np.sum((ca @ kernel.astype(np.float32)) * cb, axis=1, dtype=np.float64) / kernel.size
+        np.testing.assert_array_equal(boot, expected)
+
+
+def test_stats_loads_rliable_only_when_asked() -> None:
+    # rliable imports scipy.stats (about a second of CPU time); the report's own paths never need either.
+    import subprocess
+
+    code = (
+        "import sys, numpy as np; from morlbench import stats as S; "
+        "S.interval_estimates({'a': np.ones((3, 2))}, seed=0, reps=10); "
+        "S.performance_profile({'a': np.ones((3, 2))}, np.array([0.5]), seed=0, reps=10); "
+        "assert 'rliable' not in sys.modules and 'scipy.stats' not in sys.modules, 'eager import'; "
+        "assert S.aggregate_iqm(np.ones((2, 2))) == 1.0 and 'rliable' in sys.modules"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_own_trim_mean_is_scipys() -> None:
+    rng = np.random.default_rng(0)
+    for n in (1, 2, 3, 4, 5, 9, 50):
+        x = np.round(rng.normal(size=(200, n)), 1)
+        np.testing.assert_array_equal(S._trim_mean_quarter(x), scipy.stats.trim_mean(x, 0.25, axis=1))

@@ -1,0 +1,1 @@
+"""Single-policy learners that population methods build on (MOSAC for MORL/D)."""
