@@ -204,7 +204,7 @@ def _stratified_bootstrap(
     Args:
         scores: ``ndarray[n_runs, n_tasks]``, NaN for missing runs; every task has at least one run.
         statistic: Maps a list of ``n_tasks`` arrays ``ndarray[b, n_runs_m]`` (``b`` replicates) to
-            ``ndarray[b, k]``.
+            ``ndarray[b, k]``, each row from the same rows of its inputs only.
         reps: Number of bootstrap replicates.
         confidence: Interval coverage in ``(0, 1)``.
         rng: Source of the resampling draws.
@@ -215,11 +215,16 @@ def _stratified_bootstrap(
     """
     tasks = _task_columns(scores)
     point = statistic([t[None, :] for t in tasks])[0]
-    block = max(1, _BLOCK_ELEMENTS // (width * sum(t.size for t in tasks)))
+    per_replicate = width * sum(t.size for t in tasks)
+    block = max(1, _BLOCK_ELEMENTS // per_replicate)
+    # The statistic works row by row, so it runs on cache-sized slices of each block's draws; the draws
+    # themselves keep the block size (it fixes the order in which the generator is used).
+    rows = max(1, _CACHE_ELEMENTS // per_replicate)
     results = []
     for start in range(0, reps, block):
         b = min(block, reps - start)
-        results.append(statistic([t[rng.integers(0, t.size, size=(b, t.size))] for t in tasks]))
+        draws = [t[rng.integers(0, t.size, size=(b, t.size))] for t in tasks]
+        results += [statistic([d[r : r + rows] for d in draws]) for r in range(0, b, rows)]
     low, high = _percentile_interval(np.concatenate(results, axis=0), confidence)
     return point, low, high
 
@@ -245,11 +250,11 @@ def interval_estimates(
 
     Aggregates (rliable's): ``iqm`` = 25%-trimmed mean of all scores pooled; ``median`` / ``mean`` = median
     / mean over tasks of the per-task mean over runs; ``optimality_gap`` = ``gamma − mean(min(score, gamma))``
-    pooled. A rectangular array goes through rliable ``library.get_interval_estimates``
-    (stratified bootstrap over runs, ``method='percentile'``, ``task_bootstrap=False``) inside
-    :func:`seeded_global_numpy`; an array with NaN entries (missing runs) goes through the same bootstrap
-    implemented here on a seeded ``np.random.Generator``, resampling each task's available runs. All
-    requested metrics share one set of replicates per algorithm.
+    pooled. With ``backend="rliable"`` a rectangular array goes through rliable
+    ``library.get_interval_estimates`` (stratified bootstrap over runs, ``method='percentile'``,
+    ``task_bootstrap=False``) inside :func:`seeded_global_numpy`; otherwise, and always for an array with NaN
+    entries (missing runs), through the same bootstrap implemented here on a seeded ``np.random.Generator``,
+    resampling each task's available runs. All requested metrics share one set of replicates per algorithm.
 
     Args:
         score_dict: Algorithm name -> ``ndarray[n_runs, n_tasks]``, NaN for a missing run.

@@ -1,4 +1,5 @@
-"""Reports from the results store: tidy per-run metrics, tables (CSV / Markdown / LaTeX) and plots.
+"""Reports from the results store: tidy per-run metrics, tables (CSV / Markdown / LaTeX / HTML) and plots,
+and ``index.html``, the whole report on one offline page.
 
 Everything here is computed from ``manifest.json``, ``returns.parquet`` and ``train_log.parquet`` only
 (the store is the only contract between training and reporting); this package imports

@@ -167,7 +167,7 @@ def _metric_keys(env: EnvInfo) -> list[str]:
     return [*keys, "sparsity"]
 
 
-#: Metrics whose display factor follows the data (UT and HV start from the paper's factor).
+#: Metrics whose display factor follows the data (UT-valued ones and HV start from the paper's factor).
 _SCALED = ("ut", "hv", "cvar", "eum", "igd", "mul", "sparsity")
 
 
@@ -175,7 +175,8 @@ def _metric_scales(env: EnvInfo, run_m: _Metrics, keys: Sequence[str]) -> dict[s
     """Display power of ten per metric column, chosen from the column's cell means (:func:`choose_scale`)."""
     from morlbench.reports.tables import choose_scale
 
-    preferred = {"ut": env.ut_scale, "hv": env.hv_scale}
+    # Utility-valued columns (and IGD, a distance in return units) start from the paper's UT factor.
+    preferred = {"hv": env.hv_scale} | dict.fromkeys(("ut", "cvar", "eum", "mul", "igd"), env.ut_scale)
     out = {}
     for key in keys:
         if key not in _SCALED:
@@ -210,6 +211,8 @@ def _scale_notes(env: EnvInfo, scales: Mapping[str, int]) -> list[str]:
         name = METRIC_NAMES[key]
         if key in paper and k == paper[key]:
             parts.append(f"{name} {times_ten(k)} (the paper's factor)")
+        elif k and k == env.ut_scale and key in ("cvar", "eum", "mul", "igd"):
+            parts.append(f"{name} {times_ten(k)} (as UT)")
         elif paper.get(key):
             shown = f"{name} {times_ten(k)}" if k else f"{name} unscaled"
             parts.append(f"{shown} (chosen from the data; the paper's tables use {times_ten(paper[key])})")
@@ -400,6 +403,7 @@ class _Aggregate:
     runs: dict[str, list[int]]
     notes: list[str]
     protocol: str = load.FULL
+    refused: str = ""
     estimates: dict[str, dict[str, tuple[float, float, float]]] | None = None
     poi: dict[tuple[str, str], tuple[float, float, float]] | None = None
     taus: np.ndarray | None = None
@@ -477,6 +481,9 @@ def _score_dict(store: Store, run_m: _Metrics) -> _Aggregate:
     other = [e.name for e in with_norm if e.name not in tasks]
     if other:
         notes.append(f"Left out of the aggregate (no included {protocol}-protocol run): {', '.join(other)}.")
+    from morlbench.reports import toplines
+
+    by_env = toplines.sources({t: store.envs[t].normalisation for t in tasks})
     for name in tasks:
         norm = store.envs[name].normalisation or {}
         warning = _gap_warning(norm)
@@ -484,8 +491,13 @@ def _score_dict(store: Store, run_m: _Metrics) -> _Aggregate:
             notes.append(f"{name}: {warning}")
         notes.append(
             f"{name}: score 0 = {norm.get('low_source', 'unstated')}; "
-            f"score 100 = {norm.get('high_source', 'unstated')}."
+            f"score 100 = {norm.get('high_source', 'unstated')}. Topline source: {by_env[name]}."
         )
+    mixed = toplines.mixed_message(by_env)
+    if mixed and not store.allow_mixed:
+        return _Aggregate([], [], {}, {}, notes, protocol, refused=mixed)
+    if mixed:
+        notes.append(f"Toplines of different sources pooled (--allow-mixed): {toplines.describe(by_env)}.")
     labels: list[str] = []
     scores: dict[str, np.ndarray] = {}
     runs: dict[str, list[int]] = {}
@@ -557,6 +569,8 @@ def profile_csv(agg: _Aggregate) -> str | None:
 
 
 def _aggregate_status(agg: _Aggregate) -> str | None:
+    if agg.refused:
+        return agg.refused
     if not agg.tasks:
         return (
             "No env in this store has normalisation data (env_data.normalisation in the manifests), so the "
@@ -1065,17 +1079,21 @@ def build_report(
         return _finish(
             out, store, readme, notes, sections, intro + body, reps=reps, seed=seed, plots=plots, empty=True
         )
-    run_m = _Metrics.of(load.run_metric_frame(store), ("env", "label", "metric"))
+    metric_frame = load.run_metric_frame(store)
+    run_m = _Metrics.of(metric_frame, ("env", "label", "metric"))
     ed = _Metrics.of(load.ed_frame(store), ("env", "a", "b"))
     agg = compute_aggregate(store, run_m, reps=reps, seed=seed)
     tabs = _write_tables(out, store, run_m, ed, agg, reps=reps, seed=seed)
+    from morlbench.reports import fidelity  # X next to ref-X (docs/fidelity.md); None without such a pair
+
+    fidelity_tab = fidelity.write(out, store, metric_frame, reps=reps, seed=seed)
     figures: dict[str, str] = {}
     if plots:
         plot_notes, figures = _plots(store, load.curve_frame(store), agg, out)
         notes += plot_notes
     from morlbench.reports.tables import markdown_document
 
-    readme = markdown_document("morlbench report", tabs.readme(), intro)
+    readme = markdown_document("morlbench report", [*tabs.readme(), *([fidelity_tab] if fidelity_tab else [])], intro)
     sections = _html_sections(store, tabs, figures, notes)
     return _finish(out, store, readme, notes, sections, intro, reps=reps, seed=seed, plots=plots, empty=False)
 

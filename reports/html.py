@@ -98,8 +98,9 @@ def page(title: str, intro: Sequence[str], sections: Sequence[Section], files: S
             body.append('<div class="scroll">' + to_html(table, unique(f"{anchor}-{slug(table.title)}")) + "</div>")
         for caption, src in section.figures:
             body.append(
-                f'<figure><img src="{html.escape(src)}" alt="{html.escape(caption)}">'
-                f"<figcaption>{html.escape(caption)} (<code>{html.escape(src)}</code>)</figcaption></figure>"
+                f'<figure><a href="{html.escape(src)}"><img src="{html.escape(src)}" alt="{html.escape(caption)}"></a>'
+                f"<figcaption>{html.escape(caption)} (<code>{html.escape(src)}</code>; PDF beside it)</figcaption>"
+                "</figure>"
             )
     body.append(f'<h2 id="{unique("files")}">Files</h2><ul class="files">')
     body += [f'<li><a href="{html.escape(f)}">{html.escape(f)}</a></li>' for f in files]

@@ -627,6 +627,19 @@ def ed_frame(store: Store) -> pd.DataFrame:
     A row exists for every seed where both runs are included; ``value`` is NaN (with a reason) when their
     preference sets or episode counts differ.
     """
+    from morlbench.metrics.indicators import dominance_fraction
+
+    utilities: dict[tuple[str, str, int], tuple[np.ndarray | None, str]] = {}
+
+    def scalarised(key: tuple[str, str, int], run: RunData) -> tuple[np.ndarray | None, str]:
+        # Each run is scalarised once for all its pairs (ED = dominance_fraction of the two scalarisations).
+        if key not in utilities:
+            try:
+                utilities[key] = (metrics.scalarise(run.returns, run.prefs), "")
+            except (ValueError, IndexError, KeyError, TypeError) as err:
+                utilities[key] = (None, short_reason(f"{type(err).__name__}: {err}"))
+        return utilities[key]
+
     rows = []
     for name, env in store.envs.items():
         for a in env.labels:
@@ -640,9 +653,11 @@ def ed_frame(store: Store) -> pd.DataFrame:
                     if ra.returns.shape != rb.returns.shape or not np.array_equal(ra.prefs, rb.prefs):
                         rows.append((name, a, b, seed, math.nan, "different preference sets or episodes"))
                         continue
-                    value, reason = _safe(
-                        partial(metrics.expected_dominance, ra.returns, rb.returns, ra.prefs)
-                    )
+                    (ua, why_a), (ub, why_b) = scalarised((name, a, seed), ra), scalarised((name, b, seed), rb)
+                    if ua is None or ub is None:
+                        rows.append((name, a, b, seed, math.nan, why_a or why_b))
+                        continue
+                    value, reason = _safe(partial(dominance_fraction, ua, ub))
                     rows.append((name, a, b, seed, value, reason))
     return pd.DataFrame(rows, columns=["env", "a", "b", "seed", "value", "reason"])
 

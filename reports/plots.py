@@ -37,7 +37,7 @@ FORMATS = ("png", "pdf")
 _METADATA = {"png": {"Software": None}, "pdf": {"CreationDate": None}}
 #: Faint per-algorithm return clouds of the front plots keep at most this many distinct points (evenly
 #: spaced in storage order), so a figure of many algorithms and seeds stays light.
-MAX_CLOUD = 1500
+MAX_CLOUD = 500
 _MARKERS = ("o", "s", "^", "D", "v", "P", "X", "<", ">", "h", "p", "*")
 _LINESTYLES = ("-", "--", "-.", ":")
 

@@ -71,11 +71,16 @@ def forbidden_for(name: str) -> list[str]:
     return []
 
 
+#: the only package that may import morl-baselines (the optional ``reference`` extra).
+REFERENCE_PKG = "morlbench.algorithms.reference"
+
+
 @pytest.mark.parametrize(("name", "path"), modules(), ids=[m for m, _ in modules()])
 def test_import_direction(name, path):
-    bad = [m for m in imports_of(name, path) for f in forbidden_for(name) if within(m, f)]
+    forbidden = forbidden_for(name) + ([] if within(name, REFERENCE_PKG) else ["morl_baselines"])
+    bad = [m for m in imports_of(name, path) for f in forbidden if within(m, f)]
     if within(name, "morlbench.algorithms"):
-        own = name
+        own = REFERENCE_PKG if within(name, REFERENCE_PKG) else name
         bad += [m for m in imports_of(name, path)
                 if within(m, "morlbench.algorithms") and m not in ("morlbench.algorithms",) and not within(m, own)]
     assert not bad, f"{name} imports {sorted(set(bad))}"
@@ -86,18 +91,23 @@ TORCH_RANDOM = {"rand", "randn", "randint", "randperm", "multinomial", "normal",
                 "randn_like", "randint_like", "poisson"}
 
 
+#: seeding (not drawing) the global generators is allowed where morl-baselines' agents draw from them.
+SEEDS_GLOBALS = ROOT / "algorithms" / "reference" / "_common.py"
+
+
 def _random_calls(path: Path) -> list[str]:
     bad = []
+    allowed_np = ALLOWED_NP_RANDOM | ({"seed"} if path == SEEDS_GLOBALS else set())
     for node in ast.walk(ast.parse(path.read_text())):
         if not isinstance(node, ast.Call):
             continue
         f = node.func
         if isinstance(f, ast.Attribute) and isinstance(f.value, ast.Attribute) and f.value.attr == "random":
             if isinstance(f.value.value, ast.Name) and f.value.value.id in ("np", "numpy"):
-                if f.attr not in ALLOWED_NP_RANDOM:
+                if f.attr not in allowed_np:
                     bad.append(f"np.random.{f.attr} (line {node.lineno})")
         if isinstance(f, ast.Attribute) and isinstance(f.value, ast.Name):
-            if f.value.id == "random":
+            if f.value.id == "random" and not (path == SEEDS_GLOBALS and f.attr == "seed"):
                 bad.append(f"random.{f.attr} (line {node.lineno})")
             explicit = any(k.arg == "generator" for k in node.keywords)
             if f.value.id == "torch" and f.attr in TORCH_RANDOM and not explicit:

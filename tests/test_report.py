@@ -371,6 +371,7 @@ def test_two_builds_are_byte_identical_with_plots(tmp_path):
         "tables/profiles.csv",
         "tables/metrics.tex",
         "tables/poi.md",
+        "index.html",
     } <= set(stems)
     for rel in stems:
         assert (tmp_path / "a" / rel).read_bytes() == (tmp_path / "b" / rel).read_bytes(), rel
@@ -623,3 +624,23 @@ def test_single_run_intervals_are_flagged(tmp_path):
     assert "‡ morl-fb: a single run on some task" in md
     agg = read_csv(tmp_path / "out" / "tables" / "aggregate.csv")
     assert cell(agg, metric="mean", algo="morl-fb")["single_run_tasks"] == "1"
+
+
+def test_real_runs_of_two_protocols_are_labelled_from_their_manifests(tmp_path):
+    # Two tiny real random runs on DST: the smoke protocol and a custom one (4 λ × 1 episode); the report
+    # reads eval.protocol from the runner's own manifests.
+    from _runs import request
+
+    from morlbench import runner
+
+    root = tmp_path / "runs"
+    assert runner.run_one(request(root, eval_protocol="smoke", eval_prefs=None, eval_episodes=None)).status == (
+        "complete"
+    )
+    assert runner.run_one(request(root, seed=1)).status == "complete"
+    build_report(root, tmp_path / "out", reps=REPS, plots=False, allow_mixed=True)
+    labels = {r["algo"] for r in read_csv(tmp_path / "out" / "tables" / "metrics.csv")}
+    assert len(labels) == 2 and any(lb.endswith(" [smoke]") for lb in labels)
+    assert any(lb.endswith(" [custom]") for lb in labels)
+    md = (tmp_path / "out" / "tables" / "metrics.md").read_text()
+    assert "smoke evaluation protocol (" in md and "custom evaluation protocol (4 λ × 1 episode(s)" in md

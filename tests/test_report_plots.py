@@ -52,13 +52,21 @@ def test_front_plot_keeps_every_algorithm_visible_where_fronts_coincide():
     assert "dst: final evaluation" in fig._suptitle.get_text()
 
 
+def test_front_markers_keep_one_size_where_fronts_do_not_meet():
+    points = {"a": np.array([[0.0, 2.0], [2.0, 0.0]]), "b": np.array([[1.0, 1.5], [1.5, 1.0]])}
+    fig = plots.front_figure("e", ("x", "y"), points, points, plots.styles(["a", "b"]))
+    sizes = {float(c.get_sizes()[0]) for c in fig.axes[0].collections[1:]}
+    assert sizes == {36.0}  # 6-point markers for everyone
+    assert "first algorithm largest" not in fig._suptitle.get_text()
+
+
 def test_front_plot_thins_large_clouds_and_says_so():
     rng = np.random.default_rng(0)
     cloud = rng.uniform(size=(600, 2))
     fig = plots.front_figure("e", ("a", "b"), {"x": cloud}, {"x": cloud[:2]}, plots.styles(["x"]), max_cloud=100)
     faint = fig.axes[0].collections[0]
     assert len(faint.get_offsets()) == 100
-    assert "at most 100 distinct returns per algorithm" in fig._suptitle.get_text()
+    assert "returns (at most 100 per algorithm)" in " ".join(fig._suptitle.get_text().split())
 
 
 def test_interval_axes_are_padded_and_titled():

@@ -81,13 +81,16 @@ def _algos() -> tuple[list[list[Any]], tuple[Col, ...], str]:
     from morlbench import registry
 
     rows = []
-    for name in registry.names():
-        cls = registry.load(name)
+    for name in registry.names(reference=True):
+        cls = registry.load(name, need_extra=False)
         doc = ((cls.__module__ and __import__(cls.__module__, fromlist=["_"]).__doc__) or "").strip()
         first = " ".join(doc.split("\n\n", 1)[0].split())  # the docstring's first paragraph, one line
         kinds = ", ".join(k for k in ("discrete", "continuous") if k in cls.action_kinds)
         first = first.replace("``", "")
-        rows.append([name, kinds, first.removeprefix(f"{name}: ")])
+        first = first.removeprefix(f"{name}: ")
+        if name in registry.REFERENCE and not registry.reference_available():
+            first = f"(needs the reference extra) {first}"
+        rows.append([name, kinds, first])
     cols = (Col("algo", ident=True), Col("actions"), Col("description", fold=True))
     return rows, cols, "Algorithms (morlbench run --algo NAME)"
 

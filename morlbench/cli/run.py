@@ -104,7 +104,7 @@ def run(
     from morlbench.core.config import ConfigError, parse_assignments
     from morlbench.runner import RunRequest, UsageError, execute, plan
 
-    if algo not in registry.ALGORITHMS:
+    if not registry.known(algo):
         common.fail_usage(str(registry.UnknownAlgorithmError(_unknown_algo(algo))))
     if "help" in set_:
         print_config_help(algo)

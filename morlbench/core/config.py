@@ -9,6 +9,7 @@ parsed as TOML literals and checked against the field types; nothing is ever ``e
 from __future__ import annotations
 
 import ast
+import contextlib
 import dataclasses
 import difflib
 import functools
@@ -177,6 +178,9 @@ def parse_literal(text: str) -> Any:
     except tomllib.TOMLDecodeError:
         if text and all(c.isalnum() or c in "-_.:/+" for c in text):
             return text
+        if "," in text:  # a bare comma list, e.g. weight=0.3,0.7, is the array [0.3, 0.7]
+            with contextlib.suppress(tomllib.TOMLDecodeError):
+                return tomllib.loads(f"v = [{text}]")["v"]
         raise ConfigError(
             f"cannot parse value {text!r}: use TOML syntax, e.g. 3e-4, true, [1, 2], \"text\""
         ) from None

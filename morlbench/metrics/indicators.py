@@ -190,8 +190,27 @@ def expected_dominance(returns_a: ArrayLike, returns_b: ArrayLike, prefs: ArrayL
     gb = as_returns(returns_b, "returns_b")
     if ga.shape != gb.shape:
         raise ValueError(f"returns_a and returns_b must have the same shape; got {ga.shape} and {gb.shape}")
-    ua = scalarise(ga, prefs)
-    ub = scalarise(gb, prefs)
+    return dominance_fraction(scalarise(ga, prefs), scalarise(gb, prefs))
+
+
+def dominance_fraction(utilities_a: ArrayLike, utilities_b: ArrayLike) -> float:
+    """ED(A, B) from scalarised returns: ``mean_i mean_λ 1{u_A[λ, i] >= u_B[λ, i]}``.
+
+    For callers comparing one run with many (the report's pairwise ED matrix): each side is scalarised
+    once by :func:`scalarise` with the shared preferences, and :func:`expected_dominance` is this function
+    of the two.
+
+    Args:
+        utilities_a: ``ndarray[n_prefs, n_episodes]``, ``scalarise(returns_a, prefs)``.
+        utilities_b: Same shape, ``scalarise(returns_b, prefs)``.
+
+    Raises:
+        ValueError: On a shape mismatch.
+    """
+    ua = np.asarray(utilities_a, dtype=np.float64)
+    ub = np.asarray(utilities_b, dtype=np.float64)
+    if ua.shape != ub.shape or ua.ndim != 2:
+        raise ValueError(f"utilities must be two arrays of one (n_prefs, n_episodes) shape; got {ua.shape}, {ub.shape}")
     return _mean_over_prefs_then_episodes((ua >= ub).astype(np.float64))
 
 

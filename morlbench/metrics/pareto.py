@@ -38,14 +38,15 @@ def non_dominated(points: ArrayLike) -> FloatArray:
     Raises:
         ValueError: If ``points`` is not 2-D or holds non-finite values.
     """
-    pts = np.ascontiguousarray(as_points(points))
-    return _front_of(pts.shape, pts.tobytes()).copy()
+    arr = np.ascontiguousarray(np.asarray(points, dtype=np.float64))
+    return _front_of(arr.shape, arr.tobytes()).copy()
 
 
 @functools.lru_cache(maxsize=_FRONT_CACHE_SIZE)
-def _front_of(shape: tuple[int, int], data: bytes) -> FloatArray:
-    """:func:`non_dominated` of the float64 points in ``data`` (cached by value; callers get copies)."""
-    pts = _distinct_sorted(np.frombuffer(data, dtype=np.float64).reshape(shape))
+def _front_of(shape: tuple[int, ...], data: bytes) -> FloatArray:
+    """:func:`non_dominated` of the float64 points in ``data`` (cached by value, so a set seen before is
+    neither checked nor filtered again; callers get copies; a failed check raises and caches nothing)."""
+    pts = _distinct_sorted(as_points(np.frombuffer(data, dtype=np.float64).reshape(shape)))
     front = _non_dominated_sorted(pts)
     front.setflags(write=False)
     return front

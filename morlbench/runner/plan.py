@@ -261,6 +261,12 @@ def plan(req: RunRequest) -> RunPlan:
         cfg = configs.resolve(algo_cls, req.algo, spec.name, preset, dict(req.overrides))
     except ConfigError as err:
         raise UsageError(str(err)) from None
+    check = getattr(algo_cls, "check_config", None)  # env-dependent config checks (e.g. sac-expert's weight)
+    if check is not None:
+        try:
+            check(cfg, spec.reward_dim)
+        except ValueError as err:
+            raise UsageError(f"--set: {err}") from None
     protocol = _protocol(req, schedule, spec)
     if req.eval_width <= 0:
         raise UsageError(f"eval_width must be positive, got {req.eval_width}")

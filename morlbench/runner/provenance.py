@@ -37,6 +37,10 @@ def _versions() -> dict[str, str | None]:
             out[pkg] = metadata.version(pkg)
         except metadata.PackageNotFoundError:
             out[pkg] = None
+    try:  # the reference extra (ref-* algorithms), only where installed
+        out["morl-baselines"] = metadata.version("morl-baselines")
+    except metadata.PackageNotFoundError:
+        pass
     return out
 
 

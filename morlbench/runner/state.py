@@ -293,6 +293,18 @@ class _Run:
         step, state, problems = found
         for problem in problems:
             print(f"morlbench: skipped unreadable checkpoint {problem}", file=sys.stderr)
+        if not getattr(self.algo, "resumable", True):
+            # Reference adapters (ref-*) whose implementation cannot save its state: restart, and say so.
+            why = (f"{self.p.request.algo} cannot resume from checkpoint {step} "
+                   "(its implementation cannot save its state)")
+            if self.p.request.require_resume:
+                raise RuntimeError(f"--resume given but {why}")
+            print(f"morlbench: {why}; restarting the run from step 0", file=sys.stderr)
+            for old in self.ckpts.steps():
+                with contextlib.suppress(OSError):
+                    self.ckpts.file(old).unlink()
+            self.restarted = why
+            return 0
         if state.get("config_hash") != self.p.config_hash:
             raise RuntimeError(f"checkpoint {step} belongs to another config")
         stored = pd.DataFrame()

@@ -61,6 +61,14 @@ def test_names_line_up():
         assert cls.Config.name == name
         assert cls.action_kinds and cls.action_kinds <= {"discrete", "continuous"}
         assert configs.validate_all(name, cls) == []
+    for name, target in registry.REFERENCE.items():  # ref-* adapters: their classes load without the extra
+        module, _, _ = target.partition(":")
+        assert name.startswith("ref-") and name not in registry.ALGORITHMS
+        assert module == f"morlbench.algorithms.reference.{name.removeprefix('ref-').replace('-', '_')}"
+        cls = registry.load(name, need_extra=False)
+        assert cls.Config.name == name
+        assert cls.action_kinds and cls.action_kinds <= {"discrete", "continuous"}
+        assert configs.validate_all(name, cls) == []
 
 
 @pytest.mark.parametrize(("name", "env"), CASES, ids=IDS)

@@ -68,3 +68,26 @@ def test_best_scalarised_over_the_front_equals_the_max_over_every_point():
         brute = dot_last(prefs[:, None, None, :], g[None, :, :, :]).max(axis=1)
         np.testing.assert_array_equal(indicators._best_scalarised(g, prefs), brute)
         assert metrics.eum(g, prefs) >= metrics.utility(g, prefs)
+
+
+def test_non_dominated_still_rejects_bad_input_after_caching():
+    good = _sets(2, 0)
+    metrics.non_dominated(good)
+    bad = good.copy()
+    bad[3, 1] = np.nan
+    for _ in range(2):  # a failed check is not cached
+        with pytest.raises(ValueError, match="non-finite"):
+            metrics.non_dominated(bad)
+    with pytest.raises(ValueError, match=r"shape \(n, d\)"):
+        metrics.non_dominated(np.ones(4))
+
+
+def test_dominance_fraction_is_expected_dominance():
+    rng = np.random.default_rng(3)
+    ga, gb = np.round(rng.normal(size=(2, 30, 4, 3)), 1)
+    prefs = rng.dirichlet(np.ones(3), size=30)
+    ua, ub = metrics.scalarise(ga, prefs), metrics.scalarise(gb, prefs)
+    assert indicators.dominance_fraction(ua, ub) == metrics.expected_dominance(ga, gb, prefs)
+    assert indicators.dominance_fraction(ua, ua) == 1.0
+    with pytest.raises(ValueError, match="shape"):
+        indicators.dominance_fraction(ua, ub[:3])

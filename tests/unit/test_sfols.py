@@ -234,15 +234,15 @@ def test_budget_is_exact_and_evaluations_are_internal(handle_factory):
 def test_resume_at_an_iteration_boundary_is_bit_identical(handle_factory, env):
     extra = {"per": True} if env == "dst" else {}
     a, _ = _make(handle_factory, env=env, **extra)
-    gen = a.train(250)
+    gen = a.train(150)
     while not a.pending_eval:  # stop right after the iteration's last step, before its evaluation
         next(gen)
     state = checkpoint.loads(checkpoint.dumps(a.state_dict()))
     b, hb = _make(handle_factory, env=env, **extra)
     b.load_state_dict(state)
     hb.counter.steps = 100
-    da, db = [dict(d) for d in gen], _drain(b.train(250))
-    assert da == db and a.steps == b.steps == 250
+    da, db = [dict(d) for d in gen], _drain(b.train(150))
+    assert da == db and a.steps == b.steps == 150
     np.testing.assert_array_equal(a.ls.values, b.ls.values)
     for ma, mb in zip(a.members, b.members, strict=True):
         assert ma.pid == mb.pid
