@@ -4,7 +4,8 @@ Writes a store of ``--algos`` algorithms × ``--envs`` envs × ``--seeds`` seeds
 full evaluation protocol (500 λ × 5 episodes), ten learning-curve evaluations per run (the env's ``cpu``
 budget curve set) and the runner's manifest fields, taking each env's preferences, reference point,
 known front and normalisation data from its spec, then times ``morlbench report`` on it in a child
-process with the default bootstrap replicates (wall and CPU time of the child, plots included).
+process with the default bootstrap replicates and ``--allow-mixed`` (the envs' toplines come from
+different sources), measuring wall and CPU time of the child, plots included.
 
 The returns are synthetic, not trained: per run a skill ``q`` in [0, 1] (algorithm skill plus seed
 noise; ``random`` scores about 0), per λ a utility ``low + q·(high − low)`` from the env's normalisation
@@ -167,7 +168,9 @@ def time_report(root: Path, out: Path, extra: list[str]) -> dict[str, float]:
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
     cmd = [sys.executable, "-c", "from morlbench.cli import app; app()", "--results", str(root), "report"]
-    cmd += ["--out", str(out), *extra]
+    # --allow-mixed: the envs' toplines (score 100) come from different sources (known fronts for the
+    # discrete envs, the paper's constants for MuJoCo), which the report pools only when asked to.
+    cmd += ["--out", str(out), "--allow-mixed", *extra]
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
     wall = time.perf_counter() - start
     after = resource.getrusage(resource.RUSAGE_CHILDREN)

@@ -44,6 +44,8 @@ def reevaluate(
         cfg = cfgmod.replace(cls.Config(), manifest["config"], source="manifest")
     except (registry.UnknownAlgorithmError, ConfigError) as err:
         raise EvalError(f"cannot rebuild the algorithm of {run_dir}: {err}") from None
+    if not getattr(cls, "resumable", True):  # ref-* adapters keep no trained state in their checkpoints
+        raise EvalError(f"{manifest['algo']} keeps no trained state in its checkpoints: it cannot be re-evaluated")
     ref = manifest.get("ref_point")
     spec = envs.resolve(manifest["env"], ref_point=None if ref is None else tuple(ref))
     ckpts = CheckpointDir(run_dir / results.CHECKPOINTS)

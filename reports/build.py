@@ -1094,7 +1094,7 @@ def build_report(
     from morlbench.reports.tables import markdown_document
 
     readme = markdown_document("morlbench report", [*tabs.readme(), *([fidelity_tab] if fidelity_tab else [])], intro)
-    sections = _html_sections(store, tabs, figures, notes)
+    sections = _html_sections(store, tabs, figures, notes, extra=[fidelity_tab] if fidelity_tab else [])
     return _finish(out, store, readme, notes, sections, intro, reps=reps, seed=seed, plots=plots, empty=False)
 
 
@@ -1142,9 +1142,15 @@ def _write_tables(
     return _Tables(per_env, ed_tabs, agg_tab, poi_tab, run_tab, _excluded_table(store))
 
 
-def _html_sections(store: Store, tabs: _Tables, figures: Mapping[str, str], notes: Sequence[str]) -> list[Any]:
+def _html_sections(
+    store: Store,
+    tabs: _Tables,
+    figures: Mapping[str, str],
+    notes: Sequence[str],
+    extra: Sequence[Table] = (),
+) -> list[Any]:
     """The page sections of ``index.html``: per env its tables and figures, then the aggregate, the POI, the
-    runtime, the excluded runs and the notes."""
+    runtime, the ``extra`` tables (each its own section), the excluded runs and the notes."""
     from morlbench.reports.html import Section, slug
 
     sections = []
@@ -1168,6 +1174,7 @@ def _html_sections(store: Store, tabs: _Tables, figures: Mapping[str, str], note
         sections.append(Section("poi", "Probability of improvement", [tabs.poi], figs))
     if tabs.runtime is not None:
         sections.append(Section("runtime", "Wall-clock and throughput", [tabs.runtime]))
+    sections += [Section(slug(table.title), table.title, [table]) for table in extra]
     if tabs.excluded is not None and tabs.excluded.rows:
         sections.append(Section("excluded", "Excluded runs", [tabs.excluded]))
     if notes:

@@ -32,6 +32,11 @@ CASES = [
 ]
 
 
+def _logged(gen) -> list[dict]:
+    """The diagnostics a train() generator yields, without the empty safe-point yields."""
+    return [d for d in gen if d]
+
+
 def _make(handle_factory, cls, overrides, env, *, torch_seed=0, allowance=200):
     torch.manual_seed(torch_seed)
     handle = handle_factory(env, allowance=allowance)
@@ -59,7 +64,7 @@ def _obs_batch(algo, n=8):
 @pytest.mark.parametrize(("cls", "overrides", "env"), CASES)
 def test_train_takes_exactly_the_budget_and_acts_in_bounds(handle_factory, cls, overrides, env):
     algo, handle = _make(handle_factory, cls, overrides, env)
-    diags = list(algo.train(200))
+    diags = _logged(algo.train(200))
     assert handle.counter.steps == 200 and algo.steps == 200
     assert list(algo.train(200)) == [] and handle.counter.steps == 200
     assert len(diags) == 200 // overrides["log_every"]
@@ -80,13 +85,13 @@ def test_train_takes_exactly_the_budget_and_acts_in_bounds(handle_factory, cls, 
 def test_state_dict_round_trip_continues_identically(handle_factory, cls, overrides, env):
     a, ha = _make(handle_factory, cls, overrides, env)
     gen = a.train(200)
-    for _ in range(2):  # stop at a yield mid-training (step 80, mid-episode on mountain car)
+    while a.steps < 80:  # stop at a yield mid-training (step 80, mid-episode on mountain car)
         next(gen)
     state = checkpoint.loads(checkpoint.dumps(a.state_dict()))  # through the checkpoint codec
     b, hb = _make(handle_factory, cls, overrides, env, torch_seed=123)  # different init, overwritten
     hb.counter.load_state_dict(ha.counter.state_dict())
     b.load_state_dict(state)
-    rest_a, rest_b = list(gen), list(b.train(200))
+    rest_a, rest_b = list(gen), list(b.train(200))  # the same yields, safe points included
     assert rest_a == rest_b and hb.counter.steps == ha.counter.steps == 200
     na, nb = _nets(a), _nets(b)
     assert na.keys() == nb.keys() and all(torch.equal(na[k], nb[k]) for k in na)
@@ -122,7 +127,7 @@ def test_capql_weight_samplers_and_switches(handle_factory):
     mean, _ = _make(handle_factory, CAPQL, {**TINY_CAPQL, "explore": "mean", "n_critics": 3,
                                             "update_every": 2, "gradient_updates": 3},
                     "mo-mountaincarcontinuous-v0")
-    diags = list(mean.train(120))
+    diags = _logged(mean.train(120))
     assert diags[-1]["train/updates"] == 3 * len(range(50, 121, 2))
     assert len(mean.critic.nets) == 3
 
@@ -132,7 +137,7 @@ def test_envelope_schedules_and_replay_switches(handle_factory):
                                                "epsilon_start": 1.0, "epsilon_end": 0.1,
                                                "epsilon_decay_steps": 200}, "dst")
     assert algo.homotopy_lambda() == 0.0 and algo.epsilon() == 1.0
-    diags = list(algo.train(130))
+    diags = _logged(algo.train(130))
     assert algo.homotopy_lambda() == pytest.approx(1.0) and algo.epsilon() == pytest.approx(1.0 - 0.9 * 0.5)
     assert diags[1]["train/homotopy_lambda"] == pytest.approx(0.5)  # step 80
     assert isinstance(algo.buffer, PrioritizedReplayBuffer)

@@ -223,6 +223,29 @@ def test_gpi_acting_over_the_support_set():
     np.testing.assert_array_equal(algo.act(obs[:2], prefs[1:3]), [2, 2])
 
 
+def test_act_is_greedy_and_leaves_the_dropout_stream_alone():
+    algo, _ = build("gpi-ls")
+    obs = np.zeros((4, 2), dtype=np.float32)
+    prefs = np.random.default_rng(0).dirichlet([1.0, 1.0], 4).astype(np.float32)
+    before = algo.dropout_gen.get_state().clone()
+    first = algo.act(obs, prefs)
+    torch.testing.assert_close(algo.dropout_gen.get_state(), before)
+    np.testing.assert_array_equal(algo.act(obs, prefs), first)
+    assert all(m.training for m in algo._nets), "act restores training mode (dropout on in updates)"
+
+
+def test_seeded_dropout_is_reproducible_and_off_in_eval_mode():
+    from morlbench.core.nets import SeededDropout, set_dropout_generator
+
+    drop = set_dropout_generator(nn.Sequential(SeededDropout(0.5)), torch.Generator().manual_seed(3))
+    x = torch.ones(2, 1000)
+    a = drop(x)
+    drop[0].generator.manual_seed(3)
+    torch.testing.assert_close(drop(x), a)
+    assert set(a.unique().tolist()) == {0.0, 2.0} and 0.4 < float((a == 0).float().mean()) < 0.6
+    torch.testing.assert_close(drop.eval()(x), x)
+
+
 def test_continuous_gpi_picks_the_best_candidate_of_the_support_policies():
     algo, _ = build("gpi-ls", "mo-mountaincarcontinuous-v0")
     # Two support weights; π(s, w1) = -1, π(s, w2) = +1; critic i scores actions by w_i-dependent vectors.
