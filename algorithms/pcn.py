@@ -33,13 +33,17 @@ R̂ ∈ ℝ^d and a desired horizon ĥ, learnt by supervised learning on its own
 
 Per-λ evaluation (``act``): the evaluated commands form a Pareto archive of their evaluated returns
 v̂ (``morlbench.core.archive``; dominated ones dropped); for λ the archived command maximising λᵀv̂
-is rolled out with greedy actions; ``policy_ids`` returns its id, the id of the buffer episode
-whose return and length gave the command (episodes are numbered 0, 1, … in the order they end).
-PCN's command evaluation runs when the harness is about to evaluate (``begin_evaluation``; again
-only if the network or the buffer changed since the last one), batched over the commands on
-``env.make(internal=True)`` envs: its steps are ``internal_eval_steps``, never budget steps. It
-uses no training random stream (reset seeds derive from the run seed and the step count) and does
-not touch the buffer's priorities, so training is the same whatever the evaluation schedule.
+is rolled out as PCN rolls a command out (R̂ − r, ĥ − 1 after every step) with greedy actions;
+``policy_ids`` returns its id, the id of the buffer episode whose return and length gave the
+command (episodes are numbered 0, 1, … in the order they end). ``act(obs, λ)`` sees no rewards, so
+it follows each episode's command through the evaluator's ``observe`` hook
+(``morlbench.evaluation.evaluate(observe=...)``, which the harness passes): after every step the
+evaluator reports each row's reward and whether its episode ended. PCN's command evaluation runs
+when the harness is about to evaluate (``begin_evaluation``; again only if the network or the
+buffer changed since the last one), batched over the commands on ``env.make(internal=True)``
+envs: its steps are ``internal_eval_steps``, never budget steps. It uses no training random stream
+(reset seeds derive from the run seed and the step count) and does not touch the buffer's
+priorities, so training is the same whatever the evaluation schedule.
 
 **Command scale and clipping.** morl-baselines requires ``scaling_factor`` and defaults
 ``max_return`` to 100 per objective. On MuJoCo tasks the returns run into the thousands: clipping
@@ -51,7 +55,9 @@ MuJoCo 1000 for the energy objectives with the healthy reward, 0 for HalfCheetah
 ``inf``, i.e. no clipping, for velocities, height and elbow speeds), and ``scaling_factor`` =
 (1 / return scale per objective, 1 / the env's time limit) from the spec's return scales (DST
 (23.7, 50), Fruit Tree 10, MuJoCo 1000). An env without spec data (an unlisted MO-Gymnasium id)
-gets no clipping and 1 / time limit for every command component.
+gets no clipping and 1 / time limit for every command component. On dst (20k steps, hidden 256,
+seed 0) these scales reached UT 6.61 / HV 948, morl-baselines' DST example's ``scaling_factor``
+(1, 1, 0.1) UT 5.17 / HV 730.
 
 Defaults are the MORL-FB paper's tuned values (``tab:pcn_tuning``: learning rate 0.0023, batch 64,
 1024 hidden units) over morl-baselines' defaults (γ 1, noise 0.1, 20 initial and top-n episodes,
@@ -60,13 +66,17 @@ threshold 0.2).
 
 Deviations from the reference, and why:
 
-- **The harness rolls commands out fixed.** ``act(obs, λ)`` sees no rewards and no time step, so it
-  cannot subtract rewards from R̂ or count ĥ down: the harness's rollout keeps the selected
-  command (R̂, ĥ) for the whole episode, as morl-baselines' own ``eval(obs, w)`` interface does
-  (``set_desired_return_and_horizon``). PCN's command evaluation does the same by default
-  (``command_eval = "fixed"``), so v̂ is the return of exactly the policy ``act`` rolls out and the
-  per-λ choice is by the returns it gets; ``command_eval = "updated"`` evaluates with the reference's
-  updated commands (R̂ − r, ĥ − 1) instead.
+- **Command rollouts in evaluation.** morl-baselines' generic per-λ interface (``eval(obs, w)``
+  after ``set_desired_return_and_horizon``) keeps the command fixed for the whole episode, its own
+  ``evaluate`` updates it. Here both PCN's evaluation and the harness's rollouts update it
+  (``command_eval = "updated"``): measured on dst (20k steps, hidden 256, seed 0, 500 λ), the
+  updated commands reach UT 6.61 / HV 948, the fixed ones UT 2.85 / HV 387 (the network is trained
+  on returns-to-go and remaining horizons, not on the episode's initial command).
+  ``command_eval = "fixed"`` evaluates and acts with fixed commands. A caller of
+  ``morlbench.evaluation.evaluate`` that passes no ``observe`` gets fixed-command actions under the
+  updated-command selection (on that run UT −9.6): pass ``observe=algo.observe``.
+- **max_return and scaling_factor** come from the env spec (above), not morl-baselines' 100
+  default and a required argument.
 - **Exact budget.** Training stops at the requested env step, in the middle of an episode if need
   be, and continues there on the next call; morl-baselines collects whole iterations (``while
   global_step < total_timesteps``) and overshoots. An episode cut by the end of the budget never
@@ -84,7 +94,8 @@ Deviations from the reference, and why:
   Random initial actions come from the same stream instead of ``action_space.sample()``.
 - **Ties.** Equal priorities rank by insertion (the newer episode ranks higher, as the heap's
   (priority, step) tuples order them), and the crowding distance sorts each objective stably;
-  the reference's order among ties is that of an unstable sort over its heap layout. The buffer is
+  the reference's order among ties is that of an unstable sort over its heap layout. Priorities
+  are computed in float64 (float32 there). The buffer is
   a list, not a heap (the same eviction rule); updates draw episodes uniformly from it as the
   reference does from its heap list.
 - **Resets** of the training env are seeded from the ``env`` stream (unseeded in morl-baselines).
@@ -150,9 +161,10 @@ class Config:
     """Highest-priority buffer returns PCN's evaluation re-runs as commands (morl-baselines
     num_points_pf 100); internal env steps."""
 
-    command_eval: Literal["fixed", "updated"] = "fixed"
-    """PCN's command evaluation: "fixed" keeps (R̂, ĥ) for the episode, as act must; "updated"
-    subtracts rewards and counts ĥ down as morl-baselines' evaluate does."""
+    command_eval: Literal["updated", "fixed"] = "updated"
+    """How a command is rolled out in PCN's evaluation and in act: "updated" subtracts each reward
+    from R̂ and counts ĥ down (PCN's rollout; act follows it through the evaluator's observe hook);
+    "fixed" keeps (R̂, ĥ) for the whole episode (morl-baselines' eval(obs, w) interface)."""
 
     max_return: tuple[float, ...] | None = None
     """Upper bound R̂ is clipped to after each step, one per objective (inf: none); None: the env
@@ -348,6 +360,7 @@ class PCN:
         self.archive = ParetoArchive(d)
         self.archive_key: tuple[int, int, int] | None = None
         self._archive_commands: tuple[np.ndarray, np.ndarray] | None = None
+        self._rows: dict[str, Any] | None = None  # the commands of the rows of the last act call
         self._window = RunningMeans()
 
     def _resolve_max_return(self) -> np.ndarray:
@@ -515,8 +528,10 @@ class PCN:
 
     # -- PCN's command evaluation ------------------------------------------------------------
     def begin_evaluation(self, seed: int) -> None:
-        """Called by the harness before each evaluation: refresh the archive of evaluated commands."""
+        """Called by the harness before each evaluation: refresh the archive of evaluated commands
+        and forget the commands of the previous evaluation's episodes."""
         self.evaluate_commands()
+        self._rows = None
 
     def evaluate_commands(self) -> None:
         """Re-run the ``eval_commands`` highest-priority buffer returns as commands (internal envs,
@@ -599,9 +614,35 @@ class PCN:
         return self._selection(prefs)[0]
 
     def act(self, obs: np.ndarray, prefs: np.ndarray) -> np.ndarray:
-        """Greedy actions under the command maximising λᵀv̂ per row; touches no random stream."""
+        """Greedy actions under each row's command; touches no random stream.
+
+        A row starts an episode with the command maximising λᵀv̂. When the evaluator reported the
+        previous call's rewards (:meth:`observe`) and ``command_eval = "updated"``, the rows of an
+        episode under way continue with their updated commands (R̂ − r, ĥ − 1); otherwise every
+        row uses its λ's command as is.
+        """
         _, desired, horizon = self._selection(prefs)
+        rows = self._rows
+        if rows is not None and rows["observed"] and len(rows["fresh"]) == len(obs):
+            going = ~rows["fresh"]
+            desired[going], horizon[going] = rows["return"][going], rows["horizon"][going]
+        self._rows = {"return": desired, "horizon": horizon, "fresh": np.zeros(len(obs), dtype=bool),
+                      "observed": False}
         return self.greedy(obs, desired, horizon)
+
+    def observe(self, rewards: np.ndarray, ended: np.ndarray, kept: np.ndarray) -> None:
+        """The evaluator's report after a step of the rows of the last :meth:`act` call: update
+        their commands, mark the rows whose episode ended as new, drop the rows not kept."""
+        rows = self._rows
+        if rows is None or self.cfg.command_eval != "updated" or len(rows["fresh"]) != len(rewards):
+            self._rows = None
+            return
+        r = np.asarray(rewards, dtype=np.float32).reshape(len(rewards), -1)
+        desired = np.minimum(rows["return"] - r, self.max_return).astype(np.float32)
+        horizon = np.maximum(rows["horizon"] - 1.0, 1.0).astype(np.float32)
+        kept = np.asarray(kept, dtype=bool)
+        self._rows = {"return": desired[kept], "horizon": horizon[kept],
+                      "fresh": np.asarray(ended, dtype=bool)[kept], "observed": True}
 
     _RNGS = ("reset_rng", "explore_rng", "sample_rng", "command_rng")
 

@@ -12,6 +12,11 @@ runs pytest there, and restores the file. The editable install maps ``morlbench.
 finder and maps the same package names to the scratch copy; a preflight checks that every mapped
 package imports from the scratch copy (child processes inherit it through ``PYTHONPATH``).
 
+Each pytest run is a fork of this script after it has imported the heavy third-party modules (torch,
+MuJoCo, pandas, …) once; the project's own modules are never imported here, so every run imports the
+mutated code afresh. ``--no-fork`` starts a fresh interpreter per run instead (slower by the import
+time of torch & co. per row).
+
 Usage::
 
     python benchmarks/mutations.py              # every row, in sequence
@@ -76,7 +81,7 @@ _MORL_FB_LOSSES = (f"{_SWITCHES}::test_morl_fb_losses_by_hand", f"{_SWITCHES}::t
 _FB_LOSSES = (f"{_SWITCHES}::test_fb_losses_by_hand", f"{_SWITCHES}::test_bootstrapped_losses_by_hand")
 
 MUTATIONS: list[Mutation] = [
-    # ---- the five rows of issue 15's table
+    # ---- the five planted changes the first mutation check found (each left every fast test green)
     Mutation(
         "budget-off-by-one", "envs/handle.py",
         "if c.steps >= c.allowance:", "if c.steps > c.allowance:",

@@ -65,6 +65,16 @@ def _clone(template: Any, env_factory: Callable[[], Any]) -> Any:
         return env_factory()
 
 
+def _report(observe: Callable[[np.ndarray, np.ndarray, np.ndarray], None] | None, rewards: np.ndarray,
+            rows: list[int], finished: list[int], slot_pair: list[int]) -> None:
+    """Call ``observe`` (if any) with the step's rewards, ended and kept flags of the slots ``rows``."""
+    if observe is None:
+        return
+    ended = set(finished)
+    observe(rewards, np.array([slot in ended for slot in rows], dtype=bool),
+            np.array([slot_pair[slot] >= 0 for slot in rows], dtype=bool))
+
+
 def evaluate(
     act: Callable[[np.ndarray, np.ndarray], np.ndarray],
     env_factory: Callable[[], Any],
@@ -79,6 +89,7 @@ def evaluate(
     envs: list[Any] | None = None,
     stop: Callable[[], bool] | None = None,
     progress: Callable[[int, int], None] | None = None,
+    observe: Callable[[np.ndarray, np.ndarray, np.ndarray], None] | None = None,
 ) -> EvalResult:
     """Roll out every (λ, episode) pair of ``prefs × range(episodes)``.
 
@@ -99,6 +110,11 @@ def evaluate(
             ends at once with :class:`EvaluationInterrupted`.
         progress: ``progress(done, total)`` after every time step in which episodes ended
             (``done`` finished (λ, episode) pairs of ``total``).
+        observe: optional ``observe(rewards (n, d), ended (n,), kept (n,))`` after every time
+            step, for the ``n`` rows of the ``act`` call before it, in its row order: the reward
+            of each row, whether its episode ended, and whether the row is in the next ``act``
+            call (rows keep their relative order; an ended row that is kept starts a new
+            episode). For policies whose action depends on the episode so far (PCN's command).
 
     Raises:
         EvaluationInterrupted: ``stop()`` returned True.
@@ -163,11 +179,14 @@ def evaluate(
         if stop is not None and stop():
             raise EvaluationInterrupted(f"stopped after {done} of {n_pairs} episodes")
         actions = act(obs_buf[active], slot_pref[active])
+        rows = active
+        step_rewards = np.zeros((len(rows), d))
         finished = []
         for k, slot in enumerate(active):
             obs, reward, terminated, truncated, _ = pool[slot].step(actions[k])
             t = slot_t[slot]
             rewards[slot, t] = reward
+            step_rewards[k] = reward
             t += 1
             slot_t[slot] = t
             if terminated or truncated or t >= horizon:
@@ -186,6 +205,7 @@ def evaluate(
             done += len(finished)
             if progress is not None:
                 progress(done, n_pairs)
+        _report(observe, step_rewards, rows, finished, slot_pair)
     return EvalResult(
         returns=returns.reshape(n_prefs, episodes, d),
         disc_returns=disc.reshape(n_prefs, episodes, d),

@@ -76,7 +76,7 @@ def reevaluate(
     res = evaluate(
         algo.act, lambda: envs.make(spec), lam, episodes, gamma=spec.gamma,
         max_episode_steps=spec.max_episode_steps, width=min(width, prefs * episodes),
-        select=getattr(algo, "policy_ids", None),
+        select=getattr(algo, "policy_ids", None), observe=getattr(algo, "observe", None),
     )
     frame = results.returns_frame(int(step), "final", lam, np.arange(prefs), res.returns, res.disc_returns,
                                   res.lengths, res.policy_ids)

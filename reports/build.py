@@ -868,13 +868,9 @@ def _plots(
                 for lb, rs in runs.items()
             }
             # The front of all a row's returns is the front of its episodes' fronts (a point dominated in
-            # its episode is dominated overall); those are the fronts the metrics computed (cached).
+            # its episode is dominated overall), which the metrics computed.
             fronts = {
-                lb: metrics.non_dominated(
-                    np.concatenate(
-                        [metrics.non_dominated(r.returns[:, i, :]) for r in rs for i in range(r.returns.shape[1])]
-                    )
-                )
+                lb: metrics.non_dominated(np.concatenate([f for r in rs for f in r.episode_fronts()]))
                 for lb, rs in runs.items()
             }
             save(
@@ -960,8 +956,8 @@ def _summary_lines(store: Store, *, reps: int, seed: int) -> list[str]:
         lines.append(f"{len(store.unattributed)} runs could not be attributed to a row (see below).")
     if store.allow_mixed:
         lines.append(
-            "Mixed configurations allowed: each (config hash, budget, Λ hash) of an algorithm is its own "
-            "row, labelled algo@hash."
+            "Mixed configurations allowed: each (config hash, budget, Λ hash, evaluation protocol) of an "
+            "algorithm is its own row, labelled algo@hash."
         )
     lines += [
         "",

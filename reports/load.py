@@ -19,7 +19,6 @@ Every metric of a run is computed once here (:func:`run_metric_frame`) and only 
 
 from __future__ import annotations
 
-import json
 import math
 from collections import defaultdict
 from collections.abc import Callable, Iterable
@@ -128,6 +127,13 @@ class RunData:
     returns: np.ndarray
     pref_ids: np.ndarray
     curves: list[tuple[int, np.ndarray, np.ndarray]]
+    fronts: list[np.ndarray] | None = field(default=None, repr=False)
+
+    def episode_fronts(self) -> list[np.ndarray]:
+        """The non-dominated final returns of each episode (computed once; the front plots pool them)."""
+        if self.fronts is None:
+            self.fronts = [metrics.non_dominated(self.returns[:, i, :]) for i in range(self.returns.shape[1])]
+        return self.fronts
 
 
 @dataclass(slots=True)
@@ -464,8 +470,8 @@ def _env_info(name: str, runs: list[RunInfo], data: list[RunData]) -> EnvInfo:
     first: dict[str, Any] = manifests[0] if manifests else {}
     env_data = first.get("env_data") or {}
     notes = []
-    signatures = {json.dumps([m.get("ref_point"), m.get("env_data")], sort_keys=True) for m in manifests}
-    if len(signatures) > 1:
+    signature = [first.get("ref_point"), first.get("env_data")]
+    if any([m.get("ref_point"), m.get("env_data")] != signature for m in manifests):
         src = next(r.rel_path for r in runs if r.manifest is first)
         notes.append(f"runs of {name} disagree on the reference point or env data; used those of {src}")
     dim = int(first.get("reward_dim") or (data[0].returns.shape[2] if data else 0))
@@ -592,6 +598,7 @@ def run_metrics(run: RunData, env: EnvInfo) -> dict[str, tuple[float, str]]:
     """
     g, lam = run.returns, run.prefs
     ref = env.ref
+    run.episode_fronts()  # the metrics below find these fronts in morlbench.metrics' cache
     out = {
         "ut": _safe(lambda: metrics.utility(g, lam)),
         "hv": (math.nan, "no reference point") if ref is None else _safe(lambda: metrics.hypervolume(g, ref)),

@@ -35,6 +35,9 @@ Colour = tuple[float, float, float, float]
 
 FORMATS = ("png", "pdf")
 _METADATA = {"png": {"Software": None}, "pdf": {"CreationDate": None}}
+#: PNG for the page and slides (a 10-inch figure is 1200 pixels wide); the PDF is vector, its faint
+#: rasterized clouds at 150 dpi.
+_DPI = {"png": 120, "pdf": 150}
 #: Faint per-algorithm return clouds of the front plots keep at most this many distinct points (evenly
 #: spaced in storage order), so a figure of many algorithms and seeds stays light.
 MAX_CLOUD = 500
@@ -92,7 +95,7 @@ def _luminance(colour: Colour) -> float:
 
 
 def save_figure(fig: Figure, stem: Path, formats: Sequence[str] = FORMATS) -> list[Path]:
-    """Writes ``stem.png`` / ``stem.pdf`` atomically; returns the paths written.
+    """Writes ``stem.png`` (120 dpi) / ``stem.pdf`` atomically; returns the paths written.
 
     A figure's layout engine runs once, before the first format, and is then switched off, so the formats
     share one layout (the engine's passes would otherwise run again for every format).
@@ -107,7 +110,7 @@ def save_figure(fig: Figure, stem: Path, formats: Sequence[str] = FORMATS) -> li
     for fmt in formats:
         buf = io.BytesIO()
         extra = {"pil_kwargs": {"compress_level": 3}} if fmt == "png" else {}  # 40% faster, 10% larger
-        fig.savefig(buf, format=fmt, dpi=150, metadata=_METADATA.get(fmt), **extra)
+        fig.savefig(buf, format=fmt, dpi=_DPI[fmt], metadata=_METADATA.get(fmt), **extra)
         path = stem.with_suffix(f".{fmt}")
         atomic_write_bytes(path, buf.getvalue())
         paths.append(path)

@@ -644,3 +644,15 @@ def test_real_runs_of_two_protocols_are_labelled_from_their_manifests(tmp_path):
     assert any(lb.endswith(" [custom]") for lb in labels)
     md = (tmp_path / "out" / "tables" / "metrics.md").read_text()
     assert "smoke evaluation protocol (" in md and "custom evaluation protocol (4 λ × 1 episode(s)" in md
+
+
+def test_runs_that_disagree_on_env_data_are_noted(tmp_path):
+    root = tmp_path / "store"
+    write_run(root, "toy", "capql", 0, two_objective(4.0, 1.0), PREFS2)
+    write_run(root, "toy", "capql", 1, two_objective(4.0, 1.0), PREFS2, ref=(-2.0, -1.0))
+    build_report(root, tmp_path / "out", reps=REPS, plots=False)
+    md = (tmp_path / "out" / "tables" / "metrics.md").read_text()
+    assert "runs of toy disagree on the reference point or env data; used those of toy/capql/h1/seed-0" in md
+    write_run(root, "toy", "capql", 1, two_objective(4.0, 1.0), PREFS2)  # now they agree
+    build_report(root, tmp_path / "out", reps=REPS, plots=False)
+    assert "disagree" not in (tmp_path / "out" / "tables" / "metrics.md").read_text()

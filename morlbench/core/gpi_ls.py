@@ -495,6 +495,7 @@ class GPILinearSupport:
         self.iter_steps = 0
         self.pending_updates = 0
         self.pending_eval = False
+        self.pending_begin = False
         self.fresh_iteration = True
         self.model_fitted = False
         self.obs: np.ndarray | None = None
@@ -637,20 +638,22 @@ class GPILinearSupport:
         self.behaviour_w = self.w.copy()
         self.iterations += 1
         self.iter_steps = 0
+        self.pending_begin = False
         self.fresh_iteration = True
         self.obs = None  # morl-baselines' train_iteration starts with a reset
         if self.discrete and self.cfg.per and len(self.buffer) > 0:
             self.reset_priorities()
 
     def finish_iteration(self) -> None:
-        """Evaluate the policy at every weight of M, add the values to linear support, start the next
-        iteration."""
+        """Evaluate the policy at every weight of M and add the values to linear support. The next
+        iteration begins when the next env step is taken, so an evaluation of the agent between two
+        iterations acts, as in the reference, by GPI over the M it was just trained on."""
         policy = self._gpi_policy(self.support) if self.discrete else (lambda obs, w: self.actor(obs, w))
         values = self.evaluate(self.support, policy)
         for w, v in zip(self.support, values, strict=True):
             self.ls.add_solution(v, w)
         self.pending_eval = False
-        self.begin_iteration()
+        self.pending_begin = True
 
     # -- priorities ---------------------------------------------------------------------------------
     @torch.no_grad()
@@ -931,8 +934,9 @@ class GPILinearSupport:
 
     def train(self, until_env_step: int) -> Iterator[dict[str, float]]:
         """Env steps until ``until_env_step``, each followed by its gradient updates, with the
-        linear-support evaluations between iterations; yields after every env step, every update and
-        every evaluation."""
+        linear-support evaluations between iterations (the support values when an iteration ends,
+        the corner priorities when the next one begins); yields after every env step, every update
+        and every evaluation."""
         while True:
             if self.pending_updates > 0:
                 self._learn()
@@ -947,6 +951,10 @@ class GPILinearSupport:
                 continue
             if self.steps >= until_env_step:
                 return
+            if self.pending_begin:
+                self.begin_iteration()
+                yield {}
+                continue
             self._env_step()
             yield self._diagnostics() if self.steps % self.cfg.log_every == 0 else {}
 
@@ -964,7 +972,7 @@ class GPILinearSupport:
     _RNGS = ("reset_rng", "explore_rng", "weight_rng", "eval_rng", "model_rng", "update_gen", "dropout_gen",
              "model_gen")
     _COUNTERS = ("steps", "episodes", "updates", "iterations", "iter_steps", "pending_updates")
-    _FLAGS = ("pending_eval", "fresh_iteration", "model_fitted")
+    _FLAGS = ("pending_eval", "pending_begin", "fresh_iteration", "model_fitted")
 
     def state_dict(self) -> dict[str, Any]:
         """A snapshot (copies, not views) of everything training depends on."""

@@ -234,6 +234,7 @@ class _Run:
             max_episode_steps=horizon,
             width=width,
             select=getattr(self.algo, "policy_ids", None),
+            observe=getattr(self.algo, "observe", None),
             envs=self.eval_envs,
             stop=stop,
             progress=progress,

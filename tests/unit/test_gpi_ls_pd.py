@@ -399,16 +399,16 @@ def test_gpi_pd_trains_on_model_rows_and_needs_a_termination_rule():
 @pytest.mark.parametrize(("name", "env"), [("gpi-ls", "dst"), ("gpi-pd", "dst"), ("gpi-pd", "hopper3d")])
 def test_resume_between_two_updates_is_bit_identical(name, env):
     a, _ = build(name, env, gradient_updates=2)
-    it = a.train(110)
+    it = a.train(90)
     for _ in it:
-        if a.steps >= 70 and a.pending_updates == 1:  # inside a step's updates
+        if a.steps >= 50 and a.pending_updates == 1:  # inside a step's updates
             break
     state = checkpoint.loads(checkpoint.dumps(a.state_dict()))
     b, hb = build(name, env, gradient_updates=2)
     b.load_state_dict(state)
     hb.counter.steps = a.steps
     da = [dict(x) for x in it]
-    db = [dict(x) for x in b.train(110)]
+    db = [dict(x) for x in b.train(90)]
     assert da == db
     np.testing.assert_array_equal(a.buffer.priorities(), b.buffer.priorities())
     obs = np.zeros((5, a.info.obs_dim), dtype=np.float32)

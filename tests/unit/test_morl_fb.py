@@ -1,5 +1,6 @@
 """``morl-fb`` and ``fb``: every ablation switch trains on a tiny env, resumption is exact, ``act`` is
-history-free. Tiny networks (overrides below) keep the file to seconds."""
+history-free. Tiny networks (overrides below) keep the file to seconds. What each switch changes (the z
+drawn, the loss terms, B's input), checked by hand: ``test_ablation_switches.py``."""
 
 from __future__ import annotations
 

@@ -14,6 +14,7 @@ from torch import nn
 from morlbench import checkpoint, configs, envs
 from morlbench.algorithms.pcn import PCN, crowding_distance, episode_priorities, next_command, returns_to_go
 from morlbench.core.seeding import SeedBundle
+from morlbench.evaluation import evaluate
 
 TINY = {"hidden": 16, "batch_size": 8, "er_episodes": 3, "step_episodes": 2, "model_updates": 4,
         "buffer_episodes": 8, "eval_commands": 5, "log_every": 25}
@@ -243,19 +244,69 @@ def test_command_evaluation_runs_on_internal_envs_only_when_something_changed(ha
     assert c.internal_steps > before and c.steps == 121
 
 
-def test_fixed_and_updated_command_evaluations_differ_only_in_the_command(handle_factory):
+def test_updated_and_fixed_command_evaluations(handle_factory):
     algo, handle = _make(handle_factory)
     stub = _stub(algo, RIGHT)
     values = algo.rollout_commands(np.float32([[8.2, -2.5]]), np.float32([2.0]))
     np.testing.assert_array_equal(values, [[0.0, -50.0]])  # 50 steps along the surface
-    assert len(stub.calls) == 50 and {float(c[2][0, 0]) for c in stub.calls} == {2.0}  # fixed command
-    assert {float(c[1][0, 1]) for c in stub.calls} == {-2.5}
+    assert [float(c[2][0, 0]) for c in stub.calls] == [2.0] + [1.0] * 49  # PCN's rollout: ĥ − 1, >= 1
+    assert [float(c[1][0, 1]) for c in stub.calls] == [-2.5, -1.5] + [-1.0] * 48  # R̂ − r, clipped at −1
     stub.calls.clear()
-    algo.cfg = PCN.Config(**{**TINY, "command_eval": "updated"})
+    algo.cfg = PCN.Config(**{**TINY, "command_eval": "fixed"})
     algo.rollout_commands(np.float32([[8.2, -2.5]]), np.float32([2.0]))
-    assert [float(c[2][0, 0]) for c in stub.calls] == [2.0] + [1.0] * 49
-    assert [float(c[1][0, 1]) for c in stub.calls] == [-2.5, -1.5] + [-1.0] * 48
+    assert len(stub.calls) == 50 and {float(c[2][0, 0]) for c in stub.calls} == {2.0}
+    assert {float(c[1][0, 1]) for c in stub.calls} == {-2.5}
     assert handle.counter.steps == 0 and handle.counter.internal_steps == 100
+
+
+def test_the_evaluators_observe_hook_reports_rewards_ends_and_kept_rows():
+    calls = []
+    down = lambda obs, prefs: np.ones(len(obs), dtype=np.int64)  # noqa: E731  (the 0.7 treasure at step 1)
+    spec = envs.resolve("dst")
+    res = evaluate(down, lambda: envs.make(spec), np.full((3, 2), 0.5), 1, gamma=0.99, max_episode_steps=50,
+                   width=2, observe=lambda r, e, k: calls.append((r.tolist(), e.tolist(), k.tolist())))
+    r = [float(np.float32(0.7)), -1.0]
+    assert res.returns.reshape(3, 2).tolist() == [r] * 3
+    # step 1: both slots end, slot 0 takes the third pair, slot 1 has none left; step 2: slot 0 ends
+    assert calls == [([r, r], [True, True], [True, False]), ([r], [True], [False])]
+
+
+def test_act_follows_each_rows_command_through_observe(handle_factory):
+    algo, _ = _make(handle_factory)
+    stub = _stub(algo, RIGHT)
+    for k, (ret, length) in enumerate(zip(HEAP[:2], LENGTHS[:2], strict=True)):
+        algo.add_episode(_episode(algo, ret, length, k))  # commands (1, −1, ĥ 1) and (2, −3, ĥ 3)
+    prefs = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 0.0]])
+    obs = np.zeros((3, 2), dtype=np.float32)
+    algo.begin_evaluation(0)
+    algo.archive = type(algo.archive)(2)
+    algo.archive.add(0, [1.0, -1.0], {"return": np.float32([1.0, -1.0]), "horizon": np.float32(1.0)})
+    algo.archive.add(1, [2.0, -3.0], {"return": np.float32([2.0, -3.0]), "horizon": np.float32(3.0)})
+    algo._archive_commands = None
+    np.testing.assert_array_equal(algo.policy_ids(prefs), [1, 0, 1])
+    algo.act(obs, prefs)
+    algo.observe(np.array([[0.5, -1.0], [0.0, -1.0], [0.0, -1.0]]), np.array([False, True, False]),
+                 np.array([True, True, False]))
+    algo.act(obs[:2], prefs[:2])  # row 0 continues, row 1 starts a new episode, row 2 is gone
+    _, ret, hor = stub.calls[-1]
+    np.testing.assert_allclose(ret.numpy(), [[1.5, -2.0], [1.0, -1.0]])
+    np.testing.assert_allclose(hor.numpy()[:, 0], [2.0, 1.0])
+    algo.act(obs[:2], prefs[:2])  # no report in between: every row starts from its λ's command
+    np.testing.assert_allclose(stub.calls[-1][1].numpy(), [[2.0, -3.0], [1.0, -1.0]])
+
+
+def test_harness_returns_are_the_archived_evaluations(handle_factory):
+    algo, _ = _make(handle_factory, hidden=32, er_episodes=10, buffer_episodes=20, eval_commands=20)
+    _drain(algo.train(800))
+    algo.begin_evaluation(0)
+    spec = envs.resolve("dst")
+    prefs = envs.eval_prefs(spec)[:40]
+    res = evaluate(algo.act, lambda: envs.make(spec), prefs, 1, gamma=0.99, max_episode_steps=50, width=16,
+                   select=algo.policy_ids, observe=algo.observe)
+    values = {int(i): v for i, v in zip(algo.archive.ids, algo.archive.values, strict=True)}
+    assert len(values) > 1
+    # DST is deterministic: each λ's episode returns exactly the evaluated return of its command
+    np.testing.assert_allclose(res.returns[:, 0], [values[int(i)] for i in res.policy_ids], rtol=1e-6)
 
 
 # -- the loop -----------------------------------------------------------------------------------
