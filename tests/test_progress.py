@@ -95,7 +95,7 @@ def test_the_bar_names_its_phase_and_redraws_while_one_update_takes_long(tmp_pat
             assert time.monotonic() < deadline, "the run never reached its stall"
             read_for(0.2)
         t0 = time.monotonic()
-        read_for(2.5)  # 2.5 s inside one long "update": no safe point, yet the bar redraws
+        read_for(1.5)  # 1.5 s inside one long "update": no safe point, yet the bar redraws
         redraws = [t for t, _ in chunks if t >= t0]
         proc.send_signal(signal.SIGINT)
         time.sleep(0.6)
@@ -107,7 +107,7 @@ def test_the_bar_names_its_phase_and_redraws_while_one_update_takes_long(tmp_pat
             proc.kill()
         os.close(master)
     text = re.sub(r"\x1b\[[0-9;?]*[A-Za-z]", "", b"".join(c for _, c in chunks).decode("utf-8", "replace"))
-    assert len(redraws) >= 3, f"{len(redraws)} redraws in 2.5 s"
+    assert len(redraws) >= 3, f"{len(redraws)} redraws in 1.5 s"
     assert "evaluation" in text and "training" in text  # the step-0 evaluation, then training
     assert "random on dst seed 0" in text and "ETA" in text
     assert "stopping at the next safe point" in text

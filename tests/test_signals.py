@@ -74,8 +74,7 @@ def test_a_stop_signal_in_training_checkpoints_and_exits_within_seconds(tmp_path
     m = manifest(run_dir)
     assert m["status"] == "interrupted" and m["signal"] == sig.name and m["exit_code"] == 128 + sig
     assert 0 < m["interrupted_at"] < LONG and ckpt_steps(run_dir) == [m["interrupted_at"]]
-    if sig != signal.SIGHUP:  # after SIGHUP the output goes where the terminal was (here a pipe)
-        assert "stopping at the next safe point" in err.decode()
+    assert "stopping at the next safe point" in err.decode()  # stderr is a pipe here, even after SIGHUP
 
 
 @linux_only
@@ -186,7 +185,9 @@ def test_train_yields_at_every_env_step_and_logs_only_its_diagnostics(handle_fac
     from morlbench.core.seeding import SeedBundle
 
     cls = registry.load(algo)
-    cfg = configs.resolve(cls, algo, env, "smoke", {"log_every": 1000})
+    short = {"capql": {"learning_starts": 20}, "envelope": {"learning_starts": 20}, "fb": {"start_steps": 20},
+             "morl-fb": {"start_steps": 20}}.get(algo, {})  # a short warm-up
+    cfg = configs.resolve(cls, algo, env, "smoke", {"log_every": 1000, **short})
     handle = handle_factory(env)
     agent = cls(cfg, handle, seeds=SeedBundle(0), device="cpu")
     warmup = int(agent.warmup_steps)
