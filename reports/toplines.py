@@ -32,12 +32,13 @@ def source_of(norm: Mapping[str, Any] | None) -> str:
     if isinstance(explicit, str) and explicit:
         return explicit
     text = str(norm.get("high_source", "")).lower()
-    if "sac expert" in text or SAC_EXPERTS in text:
-        return SAC_EXPERTS
-    if "known pareto front" in text:
-        return KNOWN_FRONT
+    # The paper-constant note says "no SAC experts yet": read it before looking for experts.
     if "constant" in text and "paper" in text:
         return PAPER_CONSTANT
+    if "known pareto front" in text:
+        return KNOWN_FRONT
+    if "sac expert" in text or SAC_EXPERTS in text:
+        return SAC_EXPERTS
     return UNSTATED
 
 

@@ -490,10 +490,15 @@ def test_p11_reports_are_byte_identical(tmp_path):
 
 # ---------------------------------------------------------------------------- P12 learning bands
 
-#: Tiny-budget bands on envs with a known front: the final front's hypervolume must beat the
-#: random policy's by ``hv_gain`` and hold at least ``cardinality`` points.
-BANDS = {"dst": {"budget": 30_000, "hv_gain": 1.2, "cardinality": 3},
-         "fruit-tree": {"budget": 30_000, "hv_gain": 1.1, "cardinality": 3}}
+#: Tiny-budget bands: the final UT over the first 100 λ of Λ (1 episode, ``cpu`` preset, seed 0) must
+#: reach ``ut``, a bar the random policy cannot meet. Random, same evaluation, seeds 0–4: DST UT −2.20 to
+#: −0.96, Fruit Tree 3.18–3.49 (an untrained morl-fb already scores 3.54 there). Measured at seed 0: DST
+#: envelope 3.32, morl-fb 4.63 (30k steps); Fruit Tree envelope 4.76 (30k), morl-fb 3.60 / 4.01 / 4.34
+#: at 30k / 50k / 60k. Hypervolume and cardinality are no bars on these envs: every Fruit Tree leaf is
+#: Pareto-optimal, so random reaches HV 1.0–1.2e4 and 46–54 points (envelope at 30k: 3.3e3, 13 points),
+#: and on DST random's HV 690–750 and 4–5 points overlap morl-fb's 730 and 6 at 30k.
+BANDS = {"dst": {"budget": 30_000, "ut": 2.0},
+         "fruit-tree": {"budget": 60_000, "ut": 4.0}}
 
 
 def _learners() -> list[str]:
@@ -506,23 +511,21 @@ def _learners() -> list[str]:
 @pytest.mark.parametrize("env", sorted(BANDS))
 @pytest.mark.parametrize("algo", _learners())
 def test_p12_algorithms_still_learn(tmp_path, algo, env):
-    from morlbench import envs, registry
-    from morlbench.metrics import cardinality, hypervolume
+    from morlbench import registry
+    from morlbench.metrics import utility
 
     if "discrete" not in registry.load(algo).action_kinds:
         pytest.skip(f"{algo} has no discrete actions")
     band = BANDS[env]
-    spec = envs.resolve(env)
-    hv = {}
+    ut = {}
     for name in ("random", algo):
         out = runner.run_one(request(tmp_path, algo=name, env=env, budget=band["budget"], eval_prefs=100,
                                      eval_episodes=1, checkpoint_every=None, preset="cpu"))
         assert out.status == "complete", out
-        _, g, _ = results.final_arrays(results.load_returns(out.run_dir))
-        hv[name] = hypervolume(g, spec.ref_point)
-        if name == algo:
-            assert cardinality(g) >= band["cardinality"]
-    assert hv[algo] >= band["hv_gain"] * hv["random"], hv
+        prefs, g, _ = results.final_arrays(results.load_returns(out.run_dir))
+        ut[name] = utility(g, prefs)
+    assert ut["random"] < band["ut"], f"the bar must be out of random's reach: {ut}"
+    assert ut[algo] >= band["ut"], ut
 
 
 # ---------------------------------------------------------------------------- input safety

@@ -50,8 +50,24 @@ class SeededDropout(nn.Module):
             return x
         if self.generator is None:
             return nn.functional.dropout(x, self.p, training=True)
-        keep = torch.rand(x.shape, generator=self.generator, dtype=x.dtype, device=x.device) >= self.p
-        return x * keep / (1.0 - self.p)
+        out = x * (1.0 / (1.0 - self.p))
+        out.view(-1)[self._dropped(out.numel(), out.device)] = 0.0
+        return out
+
+    def _dropped(self, n: int, device: torch.device) -> torch.Tensor:
+        """Flat indices of the dropped entries: each of ``n`` independently with probability p,
+        drawn as geometric gaps between successive drops (cost ∝ n·p, not n: at p = 0.01 about ten
+        times cheaper than a uniform draw per entry)."""
+        chunks: list[torch.Tensor] = []
+        last = -1
+        while last < n:
+            size = int(1.5 * (n - last) * self.p) + 16
+            gaps = torch.empty(size, dtype=torch.float64, device=device).geometric_(self.p, generator=self.generator)
+            pos = last + gaps.cumsum(0).long()
+            chunks.append(pos)
+            last = int(pos[-1])
+        pos = torch.cat(chunks)
+        return pos[pos < n]
 
     def extra_repr(self) -> str:
         return f"p={self.p}"

@@ -242,8 +242,14 @@ def test_seeded_dropout_is_reproducible_and_off_in_eval_mode():
     a = drop(x)
     drop[0].generator.manual_seed(3)
     torch.testing.assert_close(drop(x), a)
-    assert set(a.unique().tolist()) == {0.0, 2.0} and 0.4 < float((a == 0).float().mean()) < 0.6
+    assert set(a.unique().tolist()) == {0.0, 2.0} and 0.45 < float((a == 0).float().mean()) < 0.55
     torch.testing.assert_close(drop.eval()(x), x)
+    rare = set_dropout_generator(nn.Sequential(SeededDropout(0.01)), torch.Generator().manual_seed(0)).train()
+    big = torch.ones(400, 1000, requires_grad=True)
+    out = rare(big)
+    assert 0.009 < float((out == 0).float().mean()) < 0.011, "each entry dropped with probability p"
+    out.sum().backward()
+    torch.testing.assert_close(big.grad, out.detach(), msg="the gradient is the mask times 1/(1 - p)")
 
 
 def test_continuous_gpi_picks_the_best_candidate_of_the_support_policies():

@@ -8,8 +8,11 @@ from morlbench.reports import build, toplines
 
 def test_shipped_data_name_their_topline_source():
     assert toplines.source_of(envs.normalisation(envs.resolve("dst"))) == toplines.KNOWN_FRONT
-    assert toplines.source_of(envs.normalisation(envs.resolve("hopper3d"))) in (
-        toplines.PAPER_CONSTANT, toplines.SAC_EXPERTS)
+    hopper = envs.normalisation(envs.resolve("hopper3d"))
+    assert toplines.source_of(hopper) == hopper.get("topline", toplines.PAPER_CONSTANT)
+    # The paper-constant note mentions that there are "no SAC experts yet": never read as experts.
+    note = {"high_source": "constant: MORL-FB UT reported in the paper (tab:continuous); no SAC experts yet"}
+    assert toplines.source_of(note) == toplines.PAPER_CONSTANT
     assert toplines.source_of({"topline": "sac-experts", "high_source": "constant: paper"}) == toplines.SAC_EXPERTS
     assert toplines.source_of({"high_source": "something else"}) == toplines.UNSTATED
 
