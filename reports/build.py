@@ -1080,18 +1080,64 @@ def build_report(
     ed = _Metrics.of(load.ed_frame(store), ("env", "a", "b"))
     agg = compute_aggregate(store, run_m, reps=reps, seed=seed)
     tabs = _write_tables(out, store, run_m, ed, agg, reps=reps, seed=seed)
-    from morlbench.reports import fidelity  # X next to ref-X (docs/fidelity.md); None without such a pair
-
-    fidelity_tab = fidelity.write(out, store, metric_frame, reps=reps, seed=seed)
     figures: dict[str, str] = {}
     if plots:
         plot_notes, figures = _plots(store, load.curve_frame(store), agg, out)
         notes += plot_notes
+    ctx = ExtraContext(out=out, store=store, metric_frame=metric_frame, reps=reps, seed=seed, plots=plots)
+    extras = _extra_sections(ctx)
+    for extra in extras:
+        notes += extra.notes
     from morlbench.reports.tables import markdown_document
 
-    readme = markdown_document("morlbench report", [*tabs.readme(), *([fidelity_tab] if fidelity_tab else [])], intro)
-    sections = _html_sections(store, tabs, figures, notes, extra=[fidelity_tab] if fidelity_tab else [])
+    readme = markdown_document("morlbench report", [*tabs.readme(), *(t for e in extras for t in e.tables)], intro)
+    sections = _html_sections(store, tabs, figures, notes, extra=extras)
     return _finish(out, store, readme, notes, sections, intro, reps=reps, seed=seed, plots=plots, empty=False)
+
+
+# ---------------------------------------------------------------------------- extra sections
+
+#: Modules of ``morlbench.reports`` that add sections when the store holds their runs, in page order.
+#: Each has ``sections(ctx: ExtraContext) -> list[ExtraSection]`` and returns ``[]`` when the store
+#: holds nothing of its kind; it writes its files through ``ctx.out`` (``out.table(stem, csv, md, tex)``,
+#: ``out.text(rel, text)``; figures under ``plots/`` when ``ctx.plots``, their paths added to
+#: ``out.files``).
+EXTRA_MODULES: tuple[str, ...] = ("fidelity",)
+
+
+@dataclass(frozen=True, slots=True)
+class ExtraContext:
+    """What an extra-section module gets: the output, the loaded store and the per-run metric frame
+    (columns env, label, seed, metric, value, reason), the bootstrap settings, whether to plot."""
+
+    out: Any
+    store: Store
+    metric_frame: pd.DataFrame
+    reps: int
+    seed: int
+    plots: bool
+
+
+@dataclass(frozen=True, slots=True)
+class ExtraSection:
+    """One extra section: its title, tables, figures (``(caption, relative PNG path)``), paragraphs and
+    the notes it adds to the report's notes."""
+
+    title: str
+    tables: tuple[Table, ...] = ()
+    figures: tuple[tuple[str, str], ...] = ()
+    text: tuple[str, ...] = ()
+    notes: tuple[str, ...] = ()
+
+
+def _extra_sections(ctx: ExtraContext) -> list[ExtraSection]:
+    import importlib
+
+    out: list[ExtraSection] = []
+    for name in EXTRA_MODULES:
+        module = importlib.import_module(f"morlbench.reports.{name}")
+        out += module.sections(ctx)
+    return out
 
 
 @dataclass(slots=True)
@@ -1143,10 +1189,10 @@ def _html_sections(
     tabs: _Tables,
     figures: Mapping[str, str],
     notes: Sequence[str],
-    extra: Sequence[Table] = (),
+    extra: Sequence[ExtraSection] = (),
 ) -> list[Any]:
     """The page sections of ``index.html``: per env its tables and figures, then the aggregate, the POI, the
-    runtime, the ``extra`` tables (each its own section), the excluded runs and the notes."""
+    runtime, the ``extra`` sections (fidelity, the paper's protocols), the excluded runs and the notes."""
     from morlbench.reports.html import Section, slug
 
     sections = []
@@ -1170,7 +1216,7 @@ def _html_sections(
         sections.append(Section("poi", "Probability of improvement", [tabs.poi], figs))
     if tabs.runtime is not None:
         sections.append(Section("runtime", "Wall-clock and throughput", [tabs.runtime]))
-    sections += [Section(slug(table.title), table.title, [table]) for table in extra]
+    sections += [Section(slug(e.title), e.title, list(e.tables), list(e.figures), list(e.text)) for e in extra]
     if tabs.excluded is not None and tabs.excluded.rows:
         sections.append(Section("excluded", "Excluded runs", [tabs.excluded]))
     if notes:

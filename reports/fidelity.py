@@ -149,3 +149,11 @@ def write(out: Any, store: Store, frame: pd.DataFrame, *, reps: int, seed: int) 
     table = fidelity_table(rows)
     out.table("fidelity", fidelity_csv(rows), markdown_document(table.title, [table]), latex_document([table]))
     return table
+
+
+def sections(ctx: Any) -> list[Any]:
+    """The report's fidelity section (``reports.build.EXTRA_MODULES``); none without an X / ref-X pair."""
+    from morlbench.reports.build import ExtraSection
+
+    table = write(ctx.out, ctx.store, ctx.metric_frame, reps=ctx.reps, seed=ctx.seed)
+    return [ExtraSection(table.title, (table,))] if table is not None else []
