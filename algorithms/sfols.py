@@ -94,6 +94,7 @@ from morlbench.core import td3
 from morlbench.core.buffers import ReplayBuffer, Transitions
 from morlbench.core.dqn import gather_actions, linear_schedule, td_target
 from morlbench.core.gpi import gpi_actions, gpi_candidates
+from morlbench.core.gpi_ls import huber  # the official piecewise loss, shared with GPI-LS
 from morlbench.core.linear_support import LinearSupport
 from morlbench.core.nets import RunningMeans, hard_update_, load_module_states, mlp, module_states
 from morlbench.core.per import PrioritizedReplayBuffer, clipped_priority
@@ -247,11 +248,6 @@ class Psi(nn.Module):
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         return self.net(obs).unflatten(-1, (self.n_actions, self.reward_dim))
-
-
-def huber(x: torch.Tensor, delta: float) -> torch.Tensor:
-    """The official loss: mean of ½x² where x < δ, δ·x elsewhere (``x`` = absolute TD errors)."""
-    return torch.where(x < delta, 0.5 * x.pow(2), delta * x).mean()
 
 
 def sf_target(psi_next: torch.Tensor, target_next: torch.Tensor, reward: torch.Tensor, terminated: torch.Tensor,

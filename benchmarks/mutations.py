@@ -318,6 +318,109 @@ MUTATIONS: list[Mutation] = [
         (f"{_SWITCHES}::test_fb_rollout_z_is_resampled_at_resets_and_every_update_z_every_steps",),
         "update_z_every has no effect: a rollout keeps one z per episode",
     ),
+    # ---- runner and checkpoints
+    Mutation(
+        "rotation-counts-corrupt-files", "morlbench/checkpoint.py",
+        "            if old != step and not _sound(self.file(old)):\n                self.quarantine(old)\n                continue\n",
+        "",
+        ("tests/unit/test_checkpoint_rotation.py",),
+        "rotation counts a truncated checkpoint among the newest and deletes a good one",
+    ),
+    Mutation(
+        "sighup-not-a-stop-signal", "morlbench/runner/signals.py",
+        'for name in ("SIGINT", "SIGTERM", "SIGHUP", "SIGUSR2")', 'for name in ("SIGINT", "SIGTERM", "SIGUSR2")',
+        ("tests/test_signals.py::test_a_stop_signal_in_training_checkpoints_and_exits_within_seconds",),
+        "a closed terminal (SIGHUP) kills the run instead of checkpointing it",
+    ),
+    # ---- shared cores of the baselines
+    Mutation(
+        "twin-scalarised-argmax", "morlbench/core/sac.py",
+        'k = torch.einsum("knd,nd->kn", q, pref).argmin(dim=0)',
+        'k = torch.einsum("knd,nd->kn", q, pref).argmax(dim=0)',
+        ("tests/unit/test_td3.py",),
+        "the TD3 / Q-Pensieve twin selection keeps the twin with the larger scalarised value",
+    ),
+    Mutation(
+        "ppo-gae-no-done-mask", "morlbench/core/ppo.py",
+        "live = (1.0 - dones[t]).unsqueeze(-1)", "live = torch.ones_like(dones[t]).unsqueeze(-1)",
+        ("tests/unit/test_pgmorl.py",),
+        "GAE bootstraps across episode ends",
+    ),
+    Mutation(
+        "dynamics-elites-worst", "morlbench/core/dynamics.py",
+        'np.argsort(losses, kind="stable")[: self.num_elites]', 'np.argsort(-losses, kind="stable")[: self.num_elites]',
+        ("tests/unit/test_gpi_ls_pd.py",),
+        "the ensemble's elites are its worst members on the holdout set",
+    ),
+    Mutation(
+        "gpi-ls-per-on-td-not-gpi-target", "morlbench/core/gpi_ls.py",
+        "target = y if y_gpi is None else y_gpi", "target = y",
+        ("tests/unit/test_gpi_ls_pd.py",),
+        "GPI-PD's priorities use the TD target instead of the GPI target",
+    ),
+    # ---- pd-morl
+    Mutation(
+        "pd-morl-angle-in-radians", "algorithms/pd_morl.py",
+        "return torch.rad2deg(torch.arccos(cos.clamp(0.0, COS_MAX)))", "return torch.arccos(cos.clamp(0.0, COS_MAX))",
+        ("tests/unit/test_pd_morl.py",),
+        "PD-MORL's angle term in radians, not degrees",
+    ),
+    Mutation(
+        "pd-morl-target-not-cosine-weighted", "algorithms/pd_morl.py",
+        "return (cos * scalarise(q_next, pref)).argmax(dim=-1)", "return scalarise(q_next, pref).argmax(dim=-1)",
+        ("tests/unit/test_pd_morl.py",),
+        "the discrete target action ignores the cosine weighting",
+    ),
+    # ---- q-pensieve
+    Mutation(
+        "q-pensieve-no-max-over-snapshots", "algorithms/q_pensieve.py",
+        "best = value.flatten(0, 1).max(dim=0)", "best = value[:1].flatten(0, 1).max(dim=0)",
+        ("tests/unit/test_q_pensieve.py",),
+        "the actor uses only the newest critic, not the max over snapshots × preferences",
+    ),
+    # ---- morld
+    Mutation(
+        "morld-psa-inverted", "algorithms/morld.py",
+        "w = np.where(evals[i] >= closest, w * (1.0 + delta), w / (1.0 + delta))",
+        "w = np.where(evals[i] < closest, w * (1.0 + delta), w / (1.0 + delta))",
+        ("tests/unit/test_morld.py",),
+        "PSA moves weights toward the objectives where the policy is already behind",
+    ),
+    # ---- sfols
+    Mutation(
+        "sfols-target-own-policy-only", "algorithms/sfols.py",
+        "action, _ = gpi_actions(psi_next, pref)", "action, _ = gpi_actions(psi_next[-1:], pref)",
+        ("tests/unit/test_sfols.py",),
+        "the SF target action comes from the updated policy alone, not GPI over the set",
+    ),
+    # ---- pcn
+    Mutation(
+        "pcn-no-duplicate-penalty", "algorithms/pcn.py",
+        "prio[~nd] -= DUPLICATE_PENALTY", "prio[~nd] -= 0.0",
+        ("tests/unit/test_pcn.py",),
+        "dominated episodes are not penalised in the heap priority",
+    ),
+    Mutation(
+        "pcn-crowding-not-doubled", "algorithms/pcn.py",
+        "prio[crowding_distance(r) <= threshold] *= 2.0", "prio[crowding_distance(r) > threshold] *= 2.0",
+        ("tests/unit/test_pcn.py",),
+        "the crowding penalty hits the uncrowded episodes",
+    ),
+    # ---- sac-expert
+    Mutation(
+        "sac-expert-first-objective-only", "algorithms/sac_expert.py",
+        "y = soft_target(self.scalarise(reward), terminated, next_q, next_log_prob, cfg.gamma, alpha)",
+        "y = soft_target(reward[:, :1], terminated, next_q, next_log_prob, cfg.gamma, alpha)",
+        ("tests/unit/test_sac_expert.py",),
+        "the SAC expert learns the first objective instead of λᵀr",
+    ),
+    # ---- fidelity report
+    Mutation(
+        "fidelity-verdict-interval-ignored", "reports/fidelity.py",
+        "if poi.low <= 0.5 <= poi.high:", "if abs(poi.point - 0.5) < 0.1:",
+        ("tests/test_fidelity_report.py",),
+        "the verdict reads the POI point estimate, not its interval",
+    ),
 ]
 
 
