@@ -36,6 +36,8 @@ ALGORITHMS: dict[str, str] = {
 REFERENCE: dict[str, str] = {
     "ref-capql": "morlbench.algorithms.reference.capql:RefCAPQL",
     "ref-envelope": "morlbench.algorithms.reference.envelope:RefEnvelope",
+    "ref-pcn": "morlbench.algorithms.reference.pcn:RefPCN",
+    "ref-pgmorl": "morlbench.algorithms.reference.pgmorl:RefPGMORL",
 }
 
 REFERENCE_HINT = 'pip install -e ".[reference]"'

@@ -29,7 +29,7 @@ STEPS = 300
 
 
 def test_reference_names_are_registered_apart():
-    assert set(registry.REFERENCE) == {"ref-capql", "ref-envelope"}
+    assert set(registry.REFERENCE) == {"ref-capql", "ref-envelope", "ref-pcn", "ref-pgmorl"}
     assert not set(registry.REFERENCE) & set(registry.names()), "sweeps over names() must not pull in ref-*"
     assert set(registry.REFERENCE) <= set(registry.names(reference=True))
     assert all(registry.known(n) for n in registry.REFERENCE)
@@ -155,3 +155,187 @@ def test_resume_restarts_from_zero_and_says_so(tmp_path, monkeypatch):
     manifest = json.loads((out.run_dir / "manifest.json").read_text())
     assert "cannot resume" in manifest.get("restarted", ""), manifest
     assert not manifest.get("resumes"), "it did not resume"
+
+
+# -- ref-pcn / ref-pgmorl ------------------------------------------------------------------
+
+
+def _build_smoke(name: str, env: str, overrides: dict | None = None, seed: int = 0, allowance: int = 10**9):
+    from morlbench.core.seeding import SeedBundle
+
+    cls = registry.load(name)
+    cfg = configs.resolve(cls, name, env, "smoke", dict(overrides or {}))
+    handle = make_handle(env, allowance)
+    return cls(cfg, handle, seeds=SeedBundle(seed), device="cpu"), handle
+
+
+def test_new_ref_presets_mirror_ours():
+    for preset in configs.PRESETS:
+        ours = configs.resolve(registry.load("pcn"), "pcn", "dst", preset, {})
+        ref = configs.resolve(registry.load("ref-pcn", need_extra=False), "ref-pcn", "dst", preset, {})
+        assert (ref.learning_rate, ref.batch_size, ref.hidden_dim) == (ours.lr, ours.batch_size, ours.hidden)
+        assert (ref.num_er_episodes, ref.num_step_episodes, ref.num_model_updates) == (
+            ours.er_episodes, ours.step_episodes, ours.model_updates)
+        assert (ref.max_buffer_size, ref.num_points_pf, ref.gamma) == (ours.buffer_episodes, ours.eval_commands,
+                                                                      ours.gamma)
+        for env in ("halfcheetah2d", "hopper3d"):
+            ours = configs.resolve(registry.load("pgmorl"), "pgmorl", env, preset, {})
+            ref = configs.resolve(registry.load("ref-pgmorl", need_extra=False), "ref-pgmorl", env, preset, {})
+            assert (ref.num_envs, ref.steps_per_iteration, ref.num_minibatches, ref.update_epochs) == (
+                ours.num_envs, ours.steps_per_iteration, ours.num_minibatches, ours.update_epochs)
+            assert tuple(ref.net_arch) == tuple(ours.hidden) and ref.learning_rate == ours.lr
+            assert ref.eval_episodes == ours.eval_episodes and ref.gamma == ours.gamma
+            if ours.warmup_iterations is not None:
+                assert ref.warmup_iterations == ours.warmup_iterations
+                assert ref.evolutionary_iterations == ours.evolution_iterations
+            if preset != "smoke" and ours.weight_divisions is not None:  # smoke: see ref_pgmorl.toml
+                assert ref.delta_weight == pytest.approx(1 / ours.weight_divisions)
+
+
+@without_extra
+def test_pgmorl_refusal_needs_no_extra_to_be_declared():
+    cls = registry.load("ref-pgmorl", need_extra=False)
+    with pytest.raises(ValueError, match="2 or 3 objectives"):
+        cls.check_config(cls.Config(), 5)
+
+
+@needs_extra
+def test_ref_pcn_budget_act_and_its_evaluation():
+    import torch
+
+    from morlbench.core.protocol import BudgetExceeded
+
+    algo, handle = _build_smoke("ref-pcn", "dst", allowance=STEPS)
+    diags = [dict(d) for d in algo.train(STEPS)]
+    assert handle.counter.steps == STEPS and algo.agent.global_step == STEPS
+    assert algo.updates > 0 and len(diags) == STEPS + algo.updates, "one yield per env step and per update"
+    handle.counter.allowance = STEPS + 3
+    list(algo.train(STEPS + 3))
+    assert handle.counter.steps == STEPS + 3
+    with pytest.raises(BudgetExceeded):
+        list(algo.train(STEPS + 4))
+    # the reference's evaluation: internal steps only, the heap (entries and their order) untouched
+    heap = [(e[0], e[1], id(e[2])) for e in algo.agent.experience_replay]
+    algo.begin_evaluation(0)
+    assert handle.counter.steps == STEPS + 3 and handle.counter.internal_steps > 0
+    assert [(e[0], e[1], id(e[2])) for e in algo.agent.experience_replay] == heap
+    assert len(algo.archive) > 0
+    internal = handle.counter.internal_steps
+    algo.begin_evaluation(1)
+    assert handle.counter.internal_steps == internal, "nothing changed: no new evaluation"
+    # act: the archived command maximising λᵀv̂, the reference network's argmax under it
+    obs = np.stack([handle.make().reset(seed=i)[0] for i in range(4)]).astype(np.float32)
+    prefs = np.array([[1, 0], [0, 1], [0.5, 0.5], [0.9, 0.1]], dtype=np.float32)
+    actions = algo.act(obs, prefs)
+    assert actions.shape == (4,) and np.issubdtype(actions.dtype, np.integer)
+    ids = algo.policy_ids(prefs)
+    values = algo.archive.values
+    for i in range(4):
+        k = int(np.argmax(values @ prefs[i]))
+        assert ids[i] == algo.archive.ids[k]
+        cmd = algo.archive.payload(int(ids[i]))
+        with torch.no_grad():
+            logp = algo.agent.model(torch.as_tensor(obs[i:i + 1]), torch.as_tensor(cmd["return"][None]),
+                                    torch.as_tensor([[cmd["horizon"]]]))[0]
+        assert actions[i] == int(torch.argmax(logp))
+    # observe: the command of a running episode is R̂ − r, ĥ − 1 (clipped as the reference clips)
+    algo.observe(np.array([[1.0, -1.0]] * 4, dtype=np.float32), np.zeros(4, dtype=bool), np.ones(4, dtype=bool))
+    rows = algo._rows
+    cmd = algo.archive.payload(int(ids[0]))
+    expected = np.minimum(cmd["return"] - np.array([1.0, -1.0], dtype=np.float32), algo.max_return)
+    np.testing.assert_allclose(rows["return"][0], expected)
+    assert rows["horizon"][0] == max(cmd["horizon"] - 1, 1)
+
+
+@needs_extra
+def test_ref_pcn_continuous_actions_are_bounded():
+    algo, handle = _build_smoke("ref-pcn", TINY_CONTINUOUS, {"num_er_episodes": 2, "num_step_episodes": 1},
+                                allowance=400)
+    list(algo.train(400))
+    assert handle.counter.steps == 400
+    info = handle.info
+    obs = np.stack([handle.make().reset(seed=i)[0] for i in range(3)]).astype(np.float32)
+    actions = algo.act(obs, np.full((3, info.reward_dim), 1 / info.reward_dim, dtype=np.float32))
+    assert actions.shape == (3, info.action_dim)
+    assert np.all(actions >= info.action_low) and np.all(actions <= info.action_high)
+
+
+@needs_extra
+def test_ref_pcn_same_seed_same_stored_returns(tmp_path):
+    from morlbench.runner import RunRequest, run_one
+
+    def run(root):
+        req = RunRequest(algo="ref-pcn", env="dst", seed=0, budget=STEPS, preset="smoke", results=root,
+                         eval_prefs=4, eval_episodes=1, eval_every=STEPS // 2, curve_prefs=2, progress=False,
+                         checkpoint_every=STEPS)
+        out = run_one(req)
+        assert out.status == "complete", out.message
+        manifest = json.loads((out.run_dir / "manifest.json").read_text())
+        assert manifest["env_steps"] == STEPS
+        return pd.read_parquet(out.run_dir / "returns.parquet")
+
+    pd.testing.assert_frame_equal(run(tmp_path / "a"), run(tmp_path / "b"))
+
+
+PGMORL_TINY = {"steps_per_iteration": 20, "warmup_iterations": 1, "evolutionary_iterations": 1, "log_every": 40}
+
+
+@needs_extra
+@pytest.mark.slow
+def test_ref_pgmorl_exact_budget_generations_and_act():
+    import torch
+
+    from morlbench.core.protocol import BudgetExceeded
+
+    n = 4 * 20 * 2 * 2 + 3  # warm-up, one generation, 3 steps into the next (inside a vector step)
+    algo, handle = _build_smoke("ref-pgmorl", "halfcheetah2d", PGMORL_TINY, allowance=n)
+    list(algo.train(n))
+    assert handle.counter.steps == n and algo.steps == n
+    assert algo.generation == 2 and algo.updates == 8, "warm-up, one generation of 4 agents, the next selected"
+    assert handle.counter.internal_steps > 0 and algo.agent.archive.individuals
+    with pytest.raises(BudgetExceeded):
+        list(algo.train(n + 1))
+    obs = np.stack([handle.make().reset(seed=i)[0] for i in range(3)]).astype(np.float32)
+    prefs = np.array([[1, 0], [0, 1], [0.5, 0.5]], dtype=np.float32)
+    actions = algo.act(obs, prefs)
+    assert actions.shape == (3, 6) and np.all(np.abs(actions) <= 1)
+    np.testing.assert_array_equal(actions, algo.act(obs, prefs))
+    # by hand: the archived policy maximising λᵀv̂, its mean on the frozen-normalised observation
+    evals = np.asarray(algo.agent.archive.evaluations)
+    k = int(np.argmax(evals @ prefs[0]))
+    norm = next(w for w in _wrappers(algo.agent.env.envs[0]) if type(w).__name__ == "NormalizeObservation")
+    x = np.clip((obs[:1] - norm.obs_rms.mean) / np.sqrt(norm.obs_rms.var + norm.epsilon), -10, 10)
+    with torch.no_grad():
+        mean = algo.agent.archive.individuals[k].networks.actor_mean(torch.as_tensor(x, dtype=torch.float32))
+    np.testing.assert_allclose(actions[0], np.clip(mean.numpy()[0], -1, 1), rtol=1e-5, atol=1e-6)
+    assert algo.policy_ids(prefs)[0] == algo._ids[id(algo.agent.archive.individuals[k])][1]
+
+
+def _wrappers(env):
+    out = []
+    while hasattr(env, "env"):
+        out.append(env)
+        env = env.env
+    return out
+
+
+@needs_extra
+def test_ref_pgmorl_same_seed_same_policy():
+    def run():
+        algo, handle = _build_smoke("ref-pgmorl", "halfcheetah2d", PGMORL_TINY, allowance=160)
+        list(algo.train(160))
+        obs = np.stack([handle.make().reset(seed=i)[0] for i in range(2)]).astype(np.float32)
+        return algo.act(obs, np.array([[0.3, 0.7], [0.8, 0.2]], dtype=np.float32)), algo.agent.archive.evaluations
+
+    (a1, e1), (a2, e2) = run(), run()
+    np.testing.assert_array_equal(a1, a2)
+    np.testing.assert_array_equal(np.asarray(e1), np.asarray(e2))
+
+
+@needs_extra
+def test_ref_pgmorl_refuses_more_than_three_objectives(tmp_path):
+    res = CliRunner().invoke(app, ["--results", str(tmp_path / "runs"), "run", "--algo", "ref-pgmorl", "--env",
+                                   "humanoid5d", "--budget", "smoke"])
+    assert res.exit_code == 2, res.output
+    assert "2 or 3 objectives" in res.stderr and "Traceback" not in res.output
+    assert not (tmp_path / "runs").exists()
