@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # CI job for the reference implementations (docs/fidelity.md): build a virtual environment of its own
-# with the `reference` extra (morl-baselines 1.3.0), run the ref-* smoke runs (envelope, capql, pcn, pgmorl), then
+# with the `reference` extra (morl-baselines 1.3.0), run the ref-* smoke runs (envelope, capql, pcn, pgmorl, gpi-ls, gpi-pd, morld), then
 # the tests that apply to ref-* (exact budget, action shapes, same seed twice -> identical returns,
 # resume restarts from step 0). The project's main environment never gets morl-baselines.
 #
@@ -24,7 +24,8 @@ echo "== reference venv: $venv"
 "$venv/bin/python" -c "import morl_baselines, morlbench.registry as r; assert r.reference_available()"
 echo "== install: $((SECONDS - t0)) s"
 
-for run in "ref-envelope dst" "ref-capql hopper3d" "ref-pcn dst" "ref-pgmorl halfcheetah2d"; do
+for run in "ref-envelope dst" "ref-capql hopper3d" "ref-pcn dst" "ref-pgmorl halfcheetah2d" "ref-gpi-ls dst" \
+    "ref-gpi-pd dst" "ref-morld hopper3d"; do
     set -- $run
     t=$SECONDS
     "$venv/bin/morlbench" --results "$scratch/runs" run --algo "$1" --env "$2" --budget smoke --threads 1

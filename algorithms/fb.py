@@ -47,11 +47,20 @@ Deviations from controllable_agent, with reasons:
 - All randomness from the run seed's streams (controllable_agent seeds the global RNGs); target
   networks are copies of the online nets at init, as controllable_agent does.
 - Evaluation, logging and checkpoints belong to the harness.
+- ``record_z`` (off by default): a uniform reservoir sample of the z used in training (rollout z and
+  every batch row's z, with their env step; ``morlbench.core.zrecord``), from a stream of its own so
+  training is unchanged, handed to the harness by ``artifacts()`` with the test-time z of a few
+  probe λ (the MORL-FB paper's t-SNE of z; it records every z, a sample keeps t-SNE tractable).
+
+Zero-shot cross-objective transfer (``set_reward_relabel``; the MORL-FB paper runs FB as the baseline of
+its Hopper2d → Hopper3d / Hopper4d experiment): the test-time z_λ above, for a λ of the target objective
+space, with each sampled transition's reward relabelled into the target space by the env-side relabelling
+(morlbench.envs.relabel). FB trains reward-free, so nothing else changes.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any, ClassVar, Literal
 
@@ -83,6 +92,7 @@ from morlbench.core.fb import (
 from morlbench.core.nets import RunningMeans, load_module_states, module_states, soft_update_
 from morlbench.core.protocol import EnvHandle
 from morlbench.core.seeding import SeedBundle, generator_states, restore_generators
+from morlbench.core.zrecord import ROLLOUT, UPDATE, WARMUP, ZReservoir, z_artifact
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -139,6 +149,8 @@ class Config:
     discrete_fb.py runs) or "boltzmann" (F̄ averaged under softmax(min_k F̄_kᵀz / boltzmann_temp))."""
     boltzmann_temp: float = 100.0
     """Discrete, discrete_target = "boltzmann": softmax temperature (discrete_fb.py's unused temp = 100)."""
+    record_z: int = 0
+    """z vectors of training kept as a uniform reservoir sample for the run's artifacts/z.npz (0: off)."""
     log_every: int = 500
     """Env steps between yielded diagnostics."""
 
@@ -147,7 +159,7 @@ class Config:
                     "feature_dim", "backward_hidden_dim", "log_every", "lr", "boltzmann_temp"):
             if getattr(self, key) <= 0:
                 raise ValueError(f"{key} must be positive, got {getattr(self, key)}")
-        for key in ("start_steps", "ortho_coef", "q_loss_coef", "expl_std", "std_clip"):
+        for key in ("start_steps", "ortho_coef", "q_loss_coef", "expl_std", "std_clip", "record_z"):
             if getattr(self, key) < 0:
                 raise ValueError(f"{key} must be >= 0, got {getattr(self, key)}")
         if self.batch_size < 2:
@@ -204,6 +216,8 @@ class FB:
         self.z: torch.Tensor | None = None
         self._means = RunningMeans()
         self._test_z = TestTimeZ(seeds, cfg.z_dim, self.device)
+        self._zrec = ZReservoir(cfg.record_z, cfg.z_dim, seeds.numpy("z-record"))
+        self._relabel: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray] | None = None
 
     # ------------------------------------------------------------------------- acting
     @torch.no_grad()
@@ -234,8 +248,10 @@ class FB:
             if self.obs is None:
                 self.obs, _ = self.env.reset(seed=int(self.reset_rng.integers(2**31)))
                 self.z = sphere_gaussian_z(1, cfg.z_dim, self.act_gen, self.device)
+                self._zrec.add(self.z, self.steps, WARMUP if self.steps < cfg.start_steps else ROLLOUT)
             elif self.steps % cfg.update_z_every == 0:
                 self.z = sphere_gaussian_z(1, cfg.z_dim, self.act_gen, self.device)
+                self._zrec.add(self.z, self.steps, WARMUP if self.steps < cfg.start_steps else ROLLOUT)
             action = self._behaviour_action()
             next_obs, reward, terminated, truncated, _ = self.env.step(action)
             self.steps += 1
@@ -262,6 +278,7 @@ class FB:
         if bool(mix.any()):
             with torch.no_grad():
                 z[mix] = self.backward_net(obs[perm][mix])  # already √d_z-normalised
+        self._zrec.add(z, self.steps, UPDATE)
         return z
 
     def update(self) -> dict[str, float]:
@@ -346,10 +363,22 @@ class FB:
     def _eval_z(self, rng: np.random.Generator, pref: np.ndarray) -> torch.Tensor | None:
         if len(self.memory) == 0:
             return None
-        t = self.memory.get(rng.integers(0, len(self.memory), size=self.cfg.inference_size)).to_torch(self.device)
+        t = self.memory.get(rng.integers(0, len(self.memory), size=self.cfg.inference_size))
+        if self._relabel is not None:
+            t = t._replace(reward=np.asarray(self._relabel(t.obs, t.action, t.reward, t.next_obs), dtype=np.float32))
+        t = t.to_torch(self.device)
         p = torch.as_tensor(pref[None], device=self.device)
         return infer_z_per_pref(self.backward_net, t.next_obs.reshape(len(t.next_obs), -1), t.reward, p,
                                 Scalarization(), pref_input=False)[0]
+
+    def set_reward_relabel(
+        self, relabel: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray] | None, reward_dim: int
+    ) -> None:
+        """Zero-shot transfer: infer test-time z for ``reward_dim``-objective λ from buffer transitions
+        whose rewards are ``relabel(obs, action, reward, next_obs)`` (``None``: back to the stored rewards)."""
+        del reward_dim  # B takes no λ: any number of objectives works
+        self._relabel = relabel
+        self._test_z.clear()
 
     @torch.no_grad()
     def act(self, obs: np.ndarray, prefs: np.ndarray) -> np.ndarray:
@@ -359,6 +388,10 @@ class FB:
             return greedy_q(self.forward_net(obs_t, z), z).argmax(-1).cpu().numpy()
         assert self.actor is not None
         return np.clip(self.actor(obs_t, z).cpu().numpy(), self.info.action_low, self.info.action_high)
+
+    def artifacts(self) -> dict[str, dict[str, np.ndarray]]:
+        """``{"z": …}`` with the recorded training z and the probe λ's test-time z (``record_z`` > 0)."""
+        return z_artifact(self._zrec, self._eval_z, self.info.reward_dim, self.seeds, self.steps)
 
     # ------------------------------------------------------------------------- checkpointing
     def _modules(self) -> dict[str, Any]:
@@ -380,6 +413,7 @@ class FB:
             "memory": self.memory.state_dict(),
             "rngs": generator_states(self, ("reset_rng", "act_rng")),
             "gens": generator_states(self, ("act_gen", "update_gen")),
+            **({"z_record": self._zrec.state_dict()} if self._zrec.on else {}),
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -391,5 +425,7 @@ class FB:
         self.memory.load_state_dict(state["memory"])
         restore_generators(self, state["rngs"])
         restore_generators(self, state["gens"])
+        if self._zrec.on:
+            self._zrec.load_state_dict(state["z_record"])
         self._means.clear()
         self._test_z.clear()

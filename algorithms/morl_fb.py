@@ -66,6 +66,18 @@ Deviations from the official code, with reasons:
   checkpoint the z it gives differs from float32 by 1% (median relative norm), against 12.5% between
   two float32 inference samples of the same λ, so it changes z far less than the sampling the method
   already does. Gradient steps and test-time inference stay float32.
+- Zero-shot cross-objective transfer (``set_reward_relabel``, the paper's Hopper2d → Hopper3d /
+  Hopper4d experiment): test-time z_λ for a λ of the target objective space is inferred by the same
+  rule from the same buffer, with each sampled transition's reward relabelled into the target space
+  by the env-side relabelling (morlbench.envs.relabel). The sample is drawn uniformly: the stored
+  training λ live in the source space, so their cosine with a target λ is undefined. The official
+  release's transfer path (``reward2to3`` / ``reward2to4``) fails when called and reads the torso
+  angle instead of the height; it is not reproduced. Continuous only: the discrete B takes λ as input.
+- ``record_z`` (off by default): a uniform reservoir sample of the z used in training (episode z
+  and each gradient step's z, with their env step; ``morlbench.core.zrecord``), drawn from a stream
+  of its own so training is unchanged, handed to the harness by ``artifacts()`` for the paper's
+  t-SNE figures, with the test-time z of a few probe λ. The paper records every z; a sample keeps
+  the file small and t-SNE tractable.
 - Evaluation, checkpoints and logging belong to the harness (algorithms never evaluate or log
   themselves; docs/protocol.md); the official
   training-time evaluations on fixed preference grids are not part of the algorithm.
@@ -73,7 +85,7 @@ Deviations from the official code, with reasons:
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any, ClassVar, Literal
 
@@ -108,6 +120,7 @@ from morlbench.core.nets import RunningMeans, load_module_states, module_states,
 from morlbench.core.protocol import EnvHandle
 from morlbench.core.seeding import SeedBundle, generator_states, restore_generators
 from morlbench.core.weights import constrained_set, dirichlet, sample_from_set
+from morlbench.core.zrecord import ROLLOUT, UPDATE, WARMUP, ZReservoir, z_artifact
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -188,6 +201,8 @@ class Config:
 
     eval_cosine_weighting: bool = True
     """Test-time inference sample drawn ∝ exp(cos(λ_stored, λ)) (official test.py); false = uniform."""
+    record_z: int = 0
+    """z vectors of training kept as a uniform reservoir sample for the run's artifacts/z.npz (0: off)."""
     log_every: int = 500
     """Env steps between yielded diagnostics."""
 
@@ -197,7 +212,7 @@ class Config:
         for key in positive:
             if getattr(self, key) <= 0:
                 raise ValueError(f"{key} must be positive, got {getattr(self, key)}")
-        for key in ("start_steps", "relabels"):
+        for key in ("start_steps", "relabels", "record_z"):
             if getattr(self, key) < 0:
                 raise ValueError(f"{key} must be >= 0, got {getattr(self, key)}")
         for key in ("lr", "tch_mu", "boltzmann_temp"):
@@ -278,6 +293,8 @@ class MORLFB:
         self.z: torch.Tensor | None = None
         self._means = RunningMeans()
         self._test_z = TestTimeZ(seeds, cfg.z_dim, self.device)
+        self._zrec = ZReservoir(cfg.record_z, cfg.z_dim, seeds.numpy("z-record"))
+        self._relabel: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray] | None = None
 
     # ------------------------------------------------------------------------- sampling helpers
     def _train_prefs(self, n: int) -> np.ndarray:
@@ -297,9 +314,13 @@ class MORLFB:
         a = F.one_hot(t.action, self.info.action_dim).float() if self.discrete else t.action
         return torch.cat([t.obs.reshape(len(t.obs), -1), a], dim=-1)
 
-    def _infer(self, prefs: np.ndarray, idx: np.ndarray, *, bf16: bool = False) -> torch.Tensor:
-        """z per row of ``prefs`` from the inference-buffer transitions at ``idx`` (online B)."""
-        t = self._inference_buffer.get(idx).to_torch(self.device)
+    def _infer(self, prefs: np.ndarray, idx: np.ndarray, *, bf16: bool = False, relabel: bool = False) -> torch.Tensor:
+        """z per row of ``prefs`` from the inference-buffer transitions at ``idx`` (online B); with
+        ``relabel`` and a transfer relabelling set, from their rewards relabelled into the target space."""
+        t = self._inference_buffer.get(idx)
+        if relabel and self._relabel is not None:
+            t = t._replace(reward=np.asarray(self._relabel(t.obs, t.action, t.reward, t.next_obs), dtype=np.float32))
+        t = t.to_torch(self.device)
         p = torch.as_tensor(prefs, dtype=torch.float32, device=self.device)
         backward: Any = self.backward_net
         if bf16:
@@ -325,6 +346,7 @@ class MORLFB:
         else:
             with torch.no_grad():
                 self.z = self._pg_explore(self.pref[None])
+        self._zrec.add(self.z, self.steps, WARMUP if self.steps < self.cfg.start_steps else ROLLOUT)
 
     @torch.no_grad()
     def _behaviour_action(self) -> Any:
@@ -394,8 +416,11 @@ class MORLFB:
 
     def _train_z(self, prefs: np.ndarray) -> torch.Tensor:
         if self.cfg.z_sampling == "gaussian":
-            return sphere_gaussian_z(len(prefs), self.cfg.z_dim, self.update_gen, self.device)
-        return self._pg_explore(prefs)
+            z = sphere_gaussian_z(len(prefs), self.cfg.z_dim, self.update_gen, self.device)
+        else:
+            z = self._pg_explore(prefs)
+        self._zrec.add(z, self.steps, UPDATE)
+        return z
 
     def _fb_step(self, f_sa: torch.Tensor, b: torch.Tensor, target_m: torch.Tensor, next_q: torch.Tensor,
                  z: torch.Tensor, prefs: torch.Tensor, batch: Transitions) -> dict[str, float]:
@@ -491,9 +516,30 @@ class MORLFB:
         if len(buf) == 0:
             return None
         n = self.cfg.inference_size
-        idx = (cosine_weighted_indices(rng, buf.pref[: len(buf)], pref, n) if self.cfg.eval_cosine_weighting
+        cosine = self.cfg.eval_cosine_weighting and self._relabel is None  # stored λ are source-space λ
+        idx = (cosine_weighted_indices(rng, buf.pref[: len(buf)], pref, n) if cosine
                else rng.integers(0, len(buf), size=n))
-        return self._infer(pref[None], idx)[0]
+        return self._infer(pref[None], idx, relabel=True)[0]
+
+    def set_reward_relabel(
+        self, relabel: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray] | None, reward_dim: int
+    ) -> None:
+        """Zero-shot transfer: infer test-time z for ``reward_dim``-objective λ from buffer transitions
+        whose rewards are ``relabel(obs, action, reward, next_obs)`` (``None``: back to the stored rewards).
+
+        Only test-time inference changes; training and its PG-Explore keep the stored rewards.
+
+        Raises:
+            ValueError: the discrete variant with another number of objectives (its B takes λ), or a
+                Tchebycheff reference point of the source dimension.
+        """
+        if relabel is not None and reward_dim != self.info.reward_dim:
+            if self.discrete:
+                raise ValueError("discrete morl-fb cannot transfer to another number of objectives: its B takes λ")
+            if self.cfg.tch_ref:
+                raise ValueError(f"tch_ref has {len(self.cfg.tch_ref)} values; the target has {reward_dim} objectives")
+        self._relabel = relabel
+        self._test_z.clear()
 
     @torch.no_grad()
     def act(self, obs: np.ndarray, prefs: np.ndarray) -> np.ndarray:
@@ -503,6 +549,10 @@ class MORLFB:
             return greedy_q(self.forward_net(obs_t, z), z).argmax(-1).cpu().numpy()
         assert self.actor is not None
         return np.clip(self.actor(obs_t, z).cpu().numpy(), self.info.action_low, self.info.action_high)
+
+    def artifacts(self) -> dict[str, dict[str, np.ndarray]]:
+        """``{"z": …}`` with the recorded training z and the probe λ's test-time z (``record_z`` > 0)."""
+        return z_artifact(self._zrec, self._eval_z, self.info.reward_dim, self.seeds, self.steps)
 
     # ------------------------------------------------------------------------- checkpointing
     def _modules(self) -> dict[str, Any]:
@@ -526,6 +576,7 @@ class MORLFB:
             "z_memory": None if self.z_memory is None else self.z_memory.state_dict(),
             "rngs": generator_states(self, ("reset_rng", "act_rng", "pref_rng", "infer_rng", "noise_rng")),
             "gens": generator_states(self, ("act_gen", "update_gen")),
+            **({"z_record": self._zrec.state_dict()} if self._zrec.on else {}),
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -540,5 +591,7 @@ class MORLFB:
             self.z_memory.load_state_dict(state["z_memory"])
         restore_generators(self, state["rngs"])
         restore_generators(self, state["gens"])
+        if self._zrec.on:
+            self._zrec.load_state_dict(state["z_record"])
         self._means.clear()
         self._test_z.clear()

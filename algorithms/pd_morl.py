@@ -83,6 +83,9 @@ Deviations from the official code, and why:
   every insert and discards it in the random phase): a difference in random-number use only.
 - Seeds: named streams of the run seed (the official seeds worker p with p·seed, so worker 0 gets
   seed 0 for every run seed).
+- ``train_prefs = "constrained"`` (the MORL-FB paper's constrained-preference protocol, which it
+  runs for PD-MORL; no official PD-MORL code has it): behaviour and HER preferences are drawn
+  uniformly from Λ_train = {e_1, …, e_d, (1/d)·1}, exact (not rounded to 3 decimals).
 - ``updates_per_step`` may be below 1 in the ``cpu`` preset to fit a CPU; the default 1 is the
   official ratio.
 """
@@ -172,6 +175,11 @@ class Config:
     grid_step: float | None = None
     """Spacing of the d = 2 exploration grid split across the copies; None = 0.001 continuous,
     0.01 discrete (official w_step_size). Its inverse must be an integer."""
+
+    train_prefs: Literal["uniform", "constrained"] = "uniform"
+    """Training preferences: "uniform" as above (exploration grid / Dirichlet, HER |N(0, I)|/L1);
+    "constrained" draws the behaviour and the HER preferences uniformly from the MORL-FB paper's
+    small set Λ_train = {e_1, …, e_d, (1/d)·1} (its constrained-preference experiment)."""
 
     expl_noise: float = 0.1
     """Continuous exploration noise σ (fraction of the action half-range); paper-tuned 0.15."""
@@ -339,6 +347,7 @@ class PDMORL:
             seeds.numpy("buffer"), pref_dim=d, action_dtype=np.int64 if self.discrete else np.float32,
         )
         self.slices = exploration_slices(d, cfg.n_envs, p["grid_step"])
+        self.train_set = weights.constrained_set(d) if cfg.train_prefs == "constrained" else None
         self.explore_rng = seeds.numpy("explore")
         self.pref_rng = seeds.numpy("prefs")
         self.her_rng = seeds.numpy("her")
@@ -463,6 +472,8 @@ class PDMORL:
         return linear_schedule(cfg.epsilon_start, cfg.epsilon_end, cfg.epsilon_decay_steps, self.steps)
 
     def _episode_pref(self, i: int) -> np.ndarray:
+        if self.cfg.train_prefs == "constrained":
+            return weights.sample_from_set(self.pref_rng, self.train_set, 1)[0].astype(np.float32)
         part = self.slices[i]
         if len(part):
             w = part[self.pref_rng.integers(len(part))]
@@ -502,7 +513,9 @@ class PDMORL:
         prefs = pref[rows].copy()
         first = np.concatenate(([0], np.cumsum(reps)[:-1]))
         for i in np.flatnonzero(with_copies & (cfg.num_her > 0)):
-            prefs[first[i] + 1:first[i] + 1 + cfg.num_her] = relabel_prefs(self.her_rng, d, cfg.num_her)
+            prefs[first[i] + 1:first[i] + 1 + cfg.num_her] = (
+                relabel_prefs(self.her_rng, d, cfg.num_her) if self.train_set is None
+                else weights.sample_from_set(self.her_rng, self.train_set, cfg.num_her))
         self.buffer.add(out.obs[rows], action[rows], out.reward[rows], out.next_obs[rows],
                         out.terminated[rows].astype(np.float32), prefs)
 

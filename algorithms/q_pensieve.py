@@ -114,9 +114,11 @@ class Config:
     snapshot_after: int = 20000
     """Snapshots are taken only once more than this many learning steps have been taken (official 20000)."""
 
-    pref_sampler: Literal["uniform", "dirichlet"] = "uniform"
+    pref_sampler: Literal["uniform", "dirichlet", "constrained"] = "uniform"
     """Training preferences (behaviour, one per episode, and the learner's ω and W): "uniform" is the
-    official U(0, 1)^d / sum (biased to the centre of the simplex), "dirichlet" uniform Dirichlet(1)."""
+    official U(0, 1)^d / sum (biased to the centre of the simplex), "dirichlet" uniform Dirichlet(1),
+    "constrained" uniform over the MORL-FB paper's small set Λ_train = {e_1, …, e_d, (1/d)·1} (its
+    constrained-preference experiment; not in the official code)."""
 
     autotune_alpha: bool = True
     """Tune the entropy temperature α towards target_entropy (official entropy_tuning); log α starts at 0."""
@@ -329,6 +331,8 @@ class QPensieve:
         d = self.info.reward_dim
         if self.cfg.pref_sampler == "uniform":
             return weights.uniform_normalised(rng, d, n).astype(np.float32)
+        if self.cfg.pref_sampler == "constrained":
+            return weights.sample_from_set(rng, weights.constrained_set(d), n).astype(np.float32)
         return weights.dirichlet(rng, d, n).astype(np.float32)
 
     def update_prefs(self) -> tuple[torch.Tensor, torch.Tensor]:

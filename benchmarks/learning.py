@@ -25,16 +25,18 @@ import numpy as np
 
 from morlbench import metrics, results
 
-#: (algo, env) -> (UT, HV) as printed in the paper's tables (tab:discrete, tab:continuous).
-PAPER = {
-    ("morl-fb", "dst"): (6.43, 992.0),
-    ("morl-fb", "fruit-tree"): (5.01, 1.16e4),
-    ("envelope", "dst"): (6.53, 991.0),
-    ("envelope", "fruit-tree"): (5.07, 1.16e4),
-    ("morl-fb", "halfcheetah2d"): (7690.0, 1.24e8),
-    ("morl-fb", "walker2d"): (1870.0, 4.56e7),
-    ("morl-fb", "hopper3d"): (2360.0, 1.15e11),
-}
+def paper_cell(algo: str, env: str) -> tuple[float, float] | None:
+    """The paper's (UT, HV) of ``algo`` on ``env`` in raw units, from the report's transcription of its
+    main tables (tab:discrete, tab:continuous; ``reports/data/paper_tables.json``), or None."""
+    from morlbench.reports import paper
+
+    tables = paper.paper_data()["tables"]
+    for label in ("tab:discrete", "tab:continuous"):
+        cell_env = tables[label]["envs"].get(env)
+        if cell_env and algo in cell_env["cells"]:
+            cell, scale = cell_env["cells"][algo], cell_env["scale"]
+            return cell["ut"][0] * 10 ** scale["ut"], cell["hv"][0] * 10 ** scale["hv"]
+    return None
 
 
 def _run_child(cmd: list[str], env: dict[str, str]) -> tuple[int, float, float, str, str]:
@@ -111,9 +113,9 @@ def main() -> None:
         vals = np.array([r[key] for r in rows])
         sd = vals.std(ddof=1) if len(vals) > 1 else float("nan")
         print(f"  {key:6s} {vals.mean():12.4f} ± {sd:.4f}   per seed: {', '.join(f'{v:.4g}' for v in vals)}")
-    if (args.algo, args.env) in PAPER:
-        ut, hv = PAPER[(args.algo, args.env)]
-        print(f"  paper  UT {ut}, HV {hv}")
+    cell = paper_cell(args.algo, args.env)
+    if cell is not None:
+        print(f"  paper  UT {cell[0]:.4g}, HV {cell[1]:.4g} (its budget: 1M steps discrete, 3M MuJoCo)")
     Path(args.results).mkdir(exist_ok=True)
 
 

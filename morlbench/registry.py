@@ -38,6 +38,9 @@ REFERENCE: dict[str, str] = {
     "ref-envelope": "morlbench.algorithms.reference.envelope:RefEnvelope",
     "ref-pcn": "morlbench.algorithms.reference.pcn:RefPCN",
     "ref-pgmorl": "morlbench.algorithms.reference.pgmorl:RefPGMORL",
+    "ref-gpi-ls": "morlbench.algorithms.reference.gpi_ls:RefGPILS",
+    "ref-gpi-pd": "morlbench.algorithms.reference.gpi_pd:RefGPIPD",
+    "ref-morld": "morlbench.algorithms.reference.morld:RefMORLD",
 }
 
 REFERENCE_HINT = 'pip install -e ".[reference]"'

@@ -4,6 +4,7 @@ A sweep file (``sweeps/*.toml``, parsed with :mod:`tomllib` only, never executed
 
     name = "smoke"                       # optional; the file name without .toml
     description = "…"                    # one line for `morlbench list sweeps`
+    paper = "tab:discrete"               # optional: the paper table / figure it reproduces
     algos = "all"                        # "all" | "all-discrete" | "all-continuous" | ["capql", …]
     exclude = ["pgmorl"]                 # optional, with an "all…" selection
     envs = ["dst", "hopper3d"]           # short names, aliases or MO-Gymnasium ids
@@ -15,6 +16,7 @@ A sweep file (``sweeps/*.toml``, parsed with :mod:`tomllib` only, never executed
     eval_prefs = 100                     # eval_prefs eval_episodes eval_every curve_prefs
     eval_episodes = 2                    # curve_episodes checkpoint_every eval_width device
                                          # ref_point eval_protocol (full | smoke)
+                                         # track_prefs = [[0.7, 0.3]] (λ tracked at every curve step)
     [set.capql]                          # `--set` overrides of one algorithm, every run of it;
     batch_size = 256                     # it must be one of the sweep's algorithms
 
@@ -33,6 +35,10 @@ registry when the sweep expands, so new algorithms join named sweeps without edi
 an error). Algorithm names are checked against the registry only when the runs are planned,
 so a sweep naming a not-yet-registered algorithm still parses and lists. Two entries that
 resolve to one config (a variant setting a default value) share one run folder.
+
+:meth:`Sweep.with_overrides` (``morlbench sweep NAME --budget/--envs/--seeds``) replaces the budget,
+the envs or the seeds of the top level *and of every variant*, so a named sweep runs at another
+budget, on other envs or with fewer seeds without editing its file; a variant's ``preset`` stays.
 """
 
 from __future__ import annotations
@@ -56,12 +62,14 @@ else:  # pragma: no cover
 ALL_SELECTIONS: dict[str, str | None] = {
     "all": None, "all-discrete": "discrete", "all-continuous": "continuous",
 }
-_TOP_KEYS = ("name", "description", "algos", "exclude", "envs", "seeds", "budget", "preset", "run", "set",
-             "variant")
+_TOP_KEYS = ("name", "description", "paper", "algos", "exclude", "envs", "seeds", "budget", "preset", "run",
+             "set", "variant")
 _VARIANT_KEYS = ("algo", "label", "set", "envs", "seeds", "budget", "preset")
 _RUN_KEYS: dict[str, type] = {
     "eval_prefs": int, "eval_episodes": int, "eval_every": int, "curve_prefs": int, "curve_episodes": int,
     "checkpoint_every": int, "eval_width": int, "device": str, "ref_point": list, "eval_protocol": str,
+    "track_prefs": tuple,  # a list of preferences, each a list of numbers
+    "transfer_to": str,  # zero-shot transfer targets after the final evaluation, e.g. "hopper3d,hopper4d"
 }
 #: Where the sweep command records what each sweep did, inside the results root (``iter_runs``
 #: skips folders starting with ``_``).
@@ -100,6 +108,7 @@ class Sweep:
     name: str
     source: str
     description: str = ""
+    paper: str = ""
     algos: str | tuple[str, ...] = ()
     exclude: tuple[str, ...] = ()
     envs: tuple[str, ...] = ()
@@ -109,6 +118,34 @@ class Sweep:
     run: Mapping[str, Any] = field(default_factory=dict)
     sets: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     variants: tuple[Variant, ...] = ()
+    overrides: Mapping[str, Any] = field(default_factory=dict)
+    """What :meth:`with_overrides` replaced (``budget`` / ``envs`` / ``seeds``), for dry runs and records."""
+
+    def with_overrides(self, *, budget: str | int | None = None, envs: Sequence[str] | None = None,
+                       seeds: Sequence[int] | None = None) -> Sweep:
+        """This sweep with its budget, envs or seeds replaced everywhere (top level and every variant).
+
+        Raises:
+            SweepError: an empty or malformed value (values are checked as in a sweep file).
+        """
+        import dataclasses
+
+        changes: dict[str, Any] = {}
+        var_changes: dict[str, Any] = {}
+        done: dict[str, Any] = dict(self.overrides)
+        if budget is not None:
+            changes["budget"] = var_changes["budget"] = _budget(budget, "--budget")
+            done["budget"] = changes["budget"]
+        if envs is not None:
+            changes["envs"] = var_changes["envs"] = _str_list(list(envs), "--envs")
+            done["envs"] = list(changes["envs"])
+        if seeds is not None:
+            changes["seeds"] = var_changes["seeds"] = _seeds(list(seeds), "--seeds")
+            done["seeds"] = list(changes["seeds"])
+        if not changes:
+            return self
+        variants = tuple(dataclasses.replace(v, **var_changes) for v in self.variants)
+        return dataclasses.replace(self, variants=variants, overrides=done, **changes)
 
     def selected_algos(self) -> tuple[list[str], bool]:
         """The top-level algorithms and whether they came from an ``"all…"`` selection."""
@@ -167,17 +204,21 @@ class Sweep:
                 results=root, progress=False, label=None if label == algo else label, **run_opts,
             ), label))
 
+        # Envs given on the command line (--envs) skip the pairs of another action kind with a note, as
+        # an "all…" selection does: a sweep restricted to dst runs what applies there.
+        envs_given = "envs" in self.overrides
         for seed in self.seeds:
             for env in self.envs:
                 for algo in algos:
-                    add(algo, env, seed, algo, self.sets.get(algo, {}), self.budget, self.preset, from_all)
+                    add(algo, env, seed, algo, self.sets.get(algo, {}), self.budget, self.preset,
+                        from_all or envs_given)
         for var in self.variants:
             overrides = {**self.sets.get(var.algo, {}), **var.overrides}
             for seed in var.seeds if var.seeds is not None else self.seeds:
                 for env in var.envs if var.envs is not None else self.envs:
                     add(var.algo, env, seed, var.label, overrides,
                         self.budget if var.budget is None else var.budget,
-                        var.preset if var.preset is not None else self.preset, False)
+                        var.preset if var.preset is not None else self.preset, envs_given)
         return entries, notes
 
     def expand(self, results_root: str | Path = Path("runs")) -> list[Entry]:
@@ -213,6 +254,8 @@ def _run_options(opts: Mapping[str, Any]) -> dict[str, Any]:
     out = dict(opts)
     if "ref_point" in out:
         out["ref_point"] = tuple(float(x) for x in out["ref_point"])
+    if "track_prefs" in out:
+        out["track_prefs"] = tuple(tuple(float(x) for x in p) for p in out["track_prefs"])
     return out
 
 
@@ -283,6 +326,13 @@ def _run_table(value: Any, where: str) -> dict[str, Any]:
             ok = isinstance(v, list) and all(
                 isinstance(x, (int, float)) and not isinstance(x, bool) for x in v
             )
+        if tp is tuple:
+            ok = isinstance(v, list) and all(
+                isinstance(p, list) and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in p)
+                for p in v
+            )
+            if not ok:
+                raise SweepError(f"{where}.{key}: expected a list of preferences like [[0.7, 0.3]], got {v!r}")
         if not ok:
             raise SweepError(f"{where}.{key}: expected {tp.__name__}, got {v!r}")
     return dict(value)
@@ -305,6 +355,9 @@ def parse_sweep(text: str, *, name: str, source: str) -> Sweep:
     description = data.get("description", "")
     if not isinstance(description, str):
         raise SweepError(f"{source}: description must be a string")
+    paper = data.get("paper", "")
+    if not isinstance(paper, str):
+        raise SweepError(f"{source}: paper must be a string (the paper table or figure it reproduces)")
     algos: str | tuple[str, ...] = ()
     if "algos" in data:
         raw = data["algos"]
@@ -333,6 +386,7 @@ def parse_sweep(text: str, *, name: str, source: str) -> Sweep:
         name=sweep_name,
         source=source,
         description=description,
+        paper=paper,
         algos=algos,
         exclude=exclude,
         envs=envs,
@@ -545,6 +599,7 @@ def write_record(plan: SweepPlan, outcome: Sequence[RunResult], *, backend: str,
     record = {
         "sweep": plan.sweep.name,
         "source": plan.sweep.source,
+        "overrides": dict(plan.sweep.overrides),
         "backend": backend,
         "command": list(command),
         "git": runner._git_info(),

@@ -1102,7 +1102,7 @@ def build_report(
 #: holds nothing of its kind; it writes its files through ``ctx.out`` (``out.table(stem, csv, md, tex)``,
 #: ``out.text(rel, text)``; figures under ``plots/`` when ``ctx.plots``, their paths added to
 #: ``out.files``).
-EXTRA_MODULES: tuple[str, ...] = ("fidelity",)
+EXTRA_MODULES: tuple[str, ...] = ("fidelity", "paper", "zdist", "transfer")
 
 
 @dataclass(frozen=True, slots=True)

@@ -78,6 +78,8 @@ REFERENCE_PKG = "morlbench.algorithms.reference"
 @pytest.mark.parametrize(("name", "path"), modules(), ids=[m for m, _ in modules()])
 def test_import_direction(name, path):
     forbidden = forbidden_for(name) + ([] if within(name, REFERENCE_PKG) else ["morl_baselines"])
+    if within(name, REFERENCE_PKG):  # it drives a Gymnasium-based library, which needs Gymnasium envs and wrappers
+        forbidden = [f for f in forbidden if f not in ("gymnasium", "mo_gymnasium")]
     bad = [m for m in imports_of(name, path) for f in forbidden if within(m, f)]
     if within(name, "morlbench.algorithms"):
         own = REFERENCE_PKG if within(name, REFERENCE_PKG) else name

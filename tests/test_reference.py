@@ -29,7 +29,8 @@ STEPS = 300
 
 
 def test_reference_names_are_registered_apart():
-    assert set(registry.REFERENCE) == {"ref-capql", "ref-envelope", "ref-pcn", "ref-pgmorl"}
+    assert set(registry.REFERENCE) == {"ref-capql", "ref-envelope", "ref-pcn", "ref-pgmorl", "ref-gpi-ls",
+                                       "ref-gpi-pd", "ref-morld"}
     assert not set(registry.REFERENCE) & set(registry.names()), "sweeps over names() must not pull in ref-*"
     assert set(registry.REFERENCE) <= set(registry.names(reference=True))
     assert all(registry.known(n) for n in registry.REFERENCE)
@@ -339,3 +340,187 @@ def test_ref_pgmorl_refuses_more_than_three_objectives(tmp_path):
     assert res.exit_code == 2, res.output
     assert "2 or 3 objectives" in res.stderr and "Traceback" not in res.output
     assert not (tmp_path / "runs").exists()
+
+
+# -- ref-gpi-ls / ref-gpi-pd / ref-morld ---------------------------------------------------
+
+
+def test_gpi_and_morld_ref_presets_mirror_ours():
+    for preset in configs.PRESETS:
+        for ours_name, env in (("gpi-ls", "dst"), ("gpi-ls", "hopper3d"), ("gpi-pd", "dst"), ("gpi-pd", "hopper3d")):
+            ours = configs.resolve(registry.load(ours_name), ours_name, env, preset, {})
+            ref = configs.resolve(registry.load(f"ref-{ours_name}", need_extra=False), f"ref-{ours_name}", env,
+                                  preset, {})
+            assert (ref.timesteps_per_iter, ref.num_eval_episodes_for_front) == (ours.steps_per_iteration,
+                                                                                 ours.eval_episodes)
+            assert tuple(ref.net_arch) == tuple(ours.hidden) and ref.learning_rate == ours.lr
+            assert (ref.batch_size, ref.buffer_size, ref.learning_starts, ref.gradient_updates) == (
+                ours.batch_size, ours.buffer_size, ours.learning_starts, ours.gradient_updates)
+            assert ref.target_net_update_freq == ours.target_update_every and ref.per == ours.per
+            if ours_name == "gpi-ls":
+                assert ref.dynamics_rollout_starts == ours.single_update_until
+            else:
+                assert tuple(ref.dynamics_net_arch) == tuple(ours.dynamics_hidden)
+                assert (ref.dynamics_train_freq, ref.dynamics_rollout_freq, ref.dynamics_rollout_starts) == (
+                    ours.dynamics_train_every, ours.dynamics_rollout_every, ours.dynamics_rollout_starts)
+                assert (ref.dynamics_rollout_batch_size, ref.dynamics_rollout_len, ref.real_ratio) == (
+                    ours.dynamics_rollout_batch, ours.dynamics_rollout_len, ours.real_ratio)
+        for env in ("hopper3d", "dst"):
+            ours = configs.resolve(registry.load("morld"), "morld", env, preset, {})
+            ref = configs.resolve(registry.load("ref-morld", need_extra=False), "ref-morld", env, preset, {})
+            assert (ref.pop_size, ref.exchange_every, ref.update_passes, ref.shared_buffer) == (
+                ours.pop_size, ours.exchange_every, ours.update_passes, ours.shared_buffer)
+            assert (ref.policy_lr, ref.q_lr, ref.batch_size, tuple(ref.net_arch)) == (
+                ours.lr, ours.q_lr, ours.batch_size, tuple(ours.hidden))
+            assert (ref.buffer_size, ref.learning_starts, ref.gamma) == (ours.buffer_size, ours.learning_starts,
+                                                                         ours.gamma)
+            assert ref.weight_adaptation_method == ("PSA" if ours.weight_adaptation == "psa" else "none")
+            assert ref.num_eval_episodes_for_front == max(1, ours.eval_episodes // 5)
+
+
+def test_gpi_pd_refusals_are_declared_without_the_extra():
+    pd = registry.load("ref-gpi-pd", need_extra=False)
+    ls = registry.load("ref-gpi-ls", need_extra=False)
+    for env in ("walker2d", "ant3d", "fruit-tree", "hopper2d", "hopper4d", "humanoid5d"):
+        with pytest.raises(ValueError, match="termination function"):
+            pd.check_env(pd.Config(), env, None)
+        pd.check_env(pd.Config(dyna=False), env, None)  # model-free: runs
+        ls.check_env(ls.Config(), env, None)
+    pd.check_env(pd.Config(), "hopper3d", None)
+    morld = registry.load("ref-morld", need_extra=False)
+    with pytest.raises(ValueError, match="pop_size >= 3"):
+        morld.check_config(morld.Config(pop_size=2), 3)
+
+
+@needs_extra
+@pytest.mark.parametrize("env", ["walker2d", "ant3d", "hopper4d"])
+def test_ref_gpi_pd_refuses_envs_without_a_termination_function(env, tmp_path):
+    res = CliRunner().invoke(app, ["--results", str(tmp_path / "runs"), "run", "--algo", "ref-gpi-pd", "--env", env,
+                                   "--budget", "smoke"])
+    assert res.exit_code == 2, res.output
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and "termination function" in lines[0] and "Traceback" not in res.output
+    assert not (tmp_path / "runs").exists(), "a refused run writes nothing"
+
+
+def _gpi_by_hand(agent, obs, w):
+    """GPI over the agent's support: argmax_a max_i wᵀQ_1(s, a, w_i), Q-nets without dropout."""
+    import torch
+
+    support = torch.stack(agent.weight_support)
+    net = agent.q_nets[0]
+    net.eval()
+    try:
+        with torch.no_grad():
+            q = net(torch.as_tensor(obs).float().repeat(len(support), 1), support)  # (|M|, A, d)
+    finally:
+        net.train()
+    scalar = q @ torch.as_tensor(w).float()  # (|M|, A)
+    return int(scalar.max(dim=0).values.argmax())
+
+
+@needs_extra
+@pytest.mark.parametrize("name", ["ref-gpi-ls", "ref-gpi-pd"])
+def test_ref_gpi_budget_iterations_and_gpi_act(name):
+    from morlbench.core.protocol import BudgetExceeded
+
+    n = 2 * 100 + 37  # two whole linear-support iterations and a cut third
+    algo, handle = _build_smoke(name, "dst", allowance=n)
+    diags = [dict(d) for d in algo.train(n)]
+    assert handle.counter.steps == n and len(diags) == n and algo.agent.global_step == n
+    assert algo.iterations == 3 and algo.t == 37 and len(algo.ls.ccs) >= 1
+    assert handle.counter.internal_steps > 0, "support evaluations are internal steps"
+    assert algo.agent.dyna == (name == "ref-gpi-pd") and algo.agent.gpi_pd == (name == "ref-gpi-pd")
+    internal = handle.counter.internal_steps
+    handle.counter.allowance = n + 63
+    list(algo.train(n + 63))  # completes the third iteration: its M is evaluated
+    assert handle.counter.steps == n + 63 and algo.phase == "select"
+    assert handle.counter.internal_steps > internal
+    with pytest.raises(BudgetExceeded):
+        list(algo.train(n + 64))
+    obs = np.stack([handle.make().reset(seed=i)[0] for i in range(5)]).astype(np.float32)
+    obs[1:] = np.array([[1, 0], [2, 1], [0, 0], [3, 2]], dtype=np.float32)
+    prefs = np.array([[1, 0], [0, 1], [0.5, 0.5], [0.9, 0.1], [0.2, 0.8]], dtype=np.float32)
+    actions = algo.act(obs, prefs)
+    assert actions.shape == (5,) and np.issubdtype(actions.dtype, np.integer)
+    assert [_gpi_by_hand(algo.agent, obs[i], prefs[i]) for i in range(5)] == actions.tolist()
+    np.testing.assert_array_equal(actions, algo.act(obs, prefs))
+
+
+@needs_extra
+def test_ref_gpi_ls_act_before_training_and_continuous():
+    algo, handle = _build_smoke("ref-gpi-ls", "dst")
+    obs = np.zeros((2, 2), dtype=np.float32)
+    prefs = np.array([[1, 0], [0, 1]], dtype=np.float32)
+    assert algo.act(obs, prefs).shape == (2,), "no support yet: greedy at λ"
+    algo, handle = _build_smoke("ref-gpi-ls", TINY_CONTINUOUS, {"timesteps_per_iter": 40, "learning_starts": 20,
+                                                                "num_eval_episodes_for_front": 1}, allowance=90)
+    list(algo.train(90))
+    assert handle.counter.steps == 90
+    info = handle.info
+    obs = np.stack([handle.make().reset(seed=i)[0] for i in range(3)]).astype(np.float32)
+    prefs = np.full((3, info.reward_dim), 1 / info.reward_dim, dtype=np.float32)
+    actions = algo.act(obs, prefs)
+    assert actions.shape == (3, info.action_dim)
+    np.testing.assert_array_equal(actions, algo.agent.eval(obs, prefs)), "π(s, w), the reference's eval"
+    assert np.all(actions >= info.action_low - 1e-6) and np.all(actions <= info.action_high + 1e-6)
+
+
+@needs_extra
+@pytest.mark.parametrize("env", ["hopper3d", "dst"])
+def test_ref_morld_turns_budget_archive_and_act(env):
+    import torch
+
+    from morlbench.core.protocol import BudgetExceeded
+
+    n = 2 * 100 + 7  # two turns of 100 steps and 7 steps into the third
+    algo, handle = _build_smoke("ref-morld", env, allowance=n)
+    list(algo.train(n))
+    assert handle.counter.steps == n and algo.turns == 2 and algo.t == 7
+    assert algo.agent.global_step == 200 and all(p.wrapped.global_step >= 200 for p in algo.agent.population)
+    assert algo.evaluations == 3 and handle.counter.internal_steps > 0, "initial + one per turn, internal steps"
+    assert algo.agent.population[0].wrapped.get_buffer() is algo.agent.population[1].wrapped.get_buffer()
+    assert all(ind.wrapped.get_buffer() is None for ind in algo.agent.archive.individuals), "copies without buffer"
+    with pytest.raises(BudgetExceeded):
+        list(algo.train(n + 1))
+    info = handle.info
+    obs = np.stack([handle.make().reset(seed=i)[0] for i in range(3)]).astype(np.float32)
+    prefs = np.array([[1, 0], [0, 1], [0.5, 0.5]], dtype=np.float32) if info.reward_dim == 2 else np.array(
+        [[1, 0, 0], [0, 0, 1], [0.3, 0.3, 0.4]], dtype=np.float32)
+    state = torch.get_rng_state()
+    actions = algo.act(obs, prefs)
+    assert torch.equal(state, torch.get_rng_state()), "act draws nothing from torch's global generator"
+    np.testing.assert_array_equal(actions, algo.act(obs, prefs))
+    evals = np.asarray(algo.agent.archive.evaluations)
+    ids = algo.policy_ids(prefs)
+    for i in range(3):
+        k = int(np.argmax(evals @ prefs[i]))
+        ind = algo.agent.archive.individuals[k]
+        assert ids[i] == algo._ids[id(ind)][1] and 0 <= ids[i] < 3 * algo.cfg.pop_size
+        with torch.no_grad():
+            out = ind.wrapped.actor(torch.as_tensor(obs[i:i + 1]))
+        if info.discrete:
+            assert actions[i] == int(torch.argmax(out))
+        else:
+            actor = ind.wrapped.actor
+            mean = (torch.tanh(out[0]) * actor.action_scale + actor.action_bias).numpy()[0]
+            np.testing.assert_allclose(actions[i], np.clip(mean, info.action_low, info.action_high), rtol=1e-6)
+
+
+@needs_extra
+@pytest.mark.parametrize(("name", "env"), [("ref-gpi-ls", "dst"), ("ref-gpi-pd", "dst"), ("ref-morld", "dst")])
+def test_gpi_and_morld_same_seed_same_stored_returns(name, env, tmp_path):
+    from morlbench.runner import RunRequest, run_one
+
+    def run(root):
+        req = RunRequest(algo=name, env=env, seed=0, budget=STEPS, preset="smoke", results=root, eval_prefs=4,
+                         eval_episodes=1, eval_every=STEPS // 2, curve_prefs=2, progress=False,
+                         checkpoint_every=STEPS)
+        out = run_one(req)
+        assert out.status == "complete", out.message
+        manifest = json.loads((out.run_dir / "manifest.json").read_text())
+        assert manifest["env_steps"] == STEPS and manifest["internal_eval_steps"] > 0
+        return pd.read_parquet(out.run_dir / "returns.parquet")
+
+    pd.testing.assert_frame_equal(run(tmp_path / "a"), run(tmp_path / "b"))
+

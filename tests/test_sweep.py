@@ -544,6 +544,6 @@ def test_a_sweep_whose_parent_is_sigkilled_resumes_exactly_the_missing_runs(tmp_
         tables = sorted(p.name for p in (outs[0] / "tables").iterdir())
         assert "metrics.csv" in tables and "runs.csv" in tables
         for name in tables:
-            if name.startswith("runtime."):  # wall-clock seconds: the one thing a re-run changes
+            if name.startswith("runtime"):  # wall-clock seconds (runtime.*, runtime_paper.*): what a re-run changes
                 continue
             assert (outs[0] / "tables" / name).read_bytes() == (outs[1] / "tables" / name).read_bytes(), name

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
+import io
 import os
 import random
+from collections.abc import Iterator
 
 import numpy as np
 import torch
@@ -28,6 +31,13 @@ def quiet() -> None:
     """No wandb run, no network, whatever the reference agent's own ``log`` flag would do."""
     os.environ["WANDB_MODE"] = "disabled"
     os.environ.setdefault("WANDB_SILENT", "true")
+
+
+@contextlib.contextmanager
+def silenced() -> Iterator[None]:
+    """Swallow what the reference prints (its linear support, ensemble fits and MORL/D print freely)."""
+    with contextlib.redirect_stdout(io.StringIO()):
+        yield
 
 
 def seed_globals(seeds: SeedBundle) -> int:

@@ -60,11 +60,12 @@ def _rows(ctx: typer.Context, what: What) -> tuple[list[list[Any]], tuple[Col, .
         from morlbench import sweep
 
         try:
-            rows = [[s.name, len(s.expand()), s.budget, s.description] for s in sweep.named_sweeps()]
+            rows = [[s.name, len(s.expand()), s.budget, s.paper or "—", s.description]
+                    for s in sweep.named_sweeps()]
         except sweep.SweepError as err:
             common.fail_usage(str(err))
         cols = (Col("sweep", ident=True), Col("runs", justify="right"), Col("budget", ident=True),
-                Col("description", fold=True))
+                Col("paper", fold=True, drop=1), Col("description", fold=True))
         return rows, cols, "Named sweeps (morlbench sweep NAME)"
     from morlbench import sweep
     from morlbench.results import StoreError

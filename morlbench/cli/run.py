@@ -82,6 +82,15 @@ def run(
                                                  rich_help_panel=_EVAL),
     eval_width: int = typer.Option(500, help="Environments stepping together in an evaluation.",
                                    rich_help_panel=_EVAL),
+    transfer_to: Optional[str] = typer.Option(  # noqa: UP045
+        None, "--transfer-to", help="After the final evaluation, evaluate zero-shot on these envs (comma-"
+        "separated, e.g. hopper3d,hopper4d for a hopper2d run), as `morlbench eval RUN --env` does.",
+        rich_help_panel=_EVAL,
+    ),
+    track_prefs: list[str] = typer.Option(
+        [], "--track-prefs", help="A preference, e.g. 0.7,0.3, also evaluated at every learning-curve "
+        "evaluation and at the end (10 × curve-episodes episodes; repeatable).", rich_help_panel=_EVAL,
+    ),
     checkpoint_every: Optional[int] = typer.Option(None, help="Env steps between checkpoints.",  # noqa: UP045
                                                    rich_help_panel=_OUT),
     device: str = typer.Option("cpu", help="Torch device (cpu, cuda, cuda:1)."),
@@ -136,11 +145,16 @@ def run(
         progress=not ctx.obj.quiet,
         command=tuple(sys.argv),
         label=label,
+        transfer_to=tuple(x.strip() for x in (transfer_to or "").split(",") if x.strip()),
+        track_prefs=tuple(_pref(text) for text in track_prefs),
     )
     try:
         planned = plan(request)
     except UsageError as err:
         common.fail_usage(str(err))
+    if len(planned.track_prefs) != len(track_prefs):
+        common.fail_usage(f"--track-prefs: {planned.spec.name} has {planned.spec.reward_dim} objectives; "
+                          f"give {planned.spec.reward_dim} numbers per preference")
     common.info(
         ctx, f"{algo} on {planned.spec.name}, seed {seed}, {planned.total_steps} env steps -> {planned.run_dir}"
     )
@@ -153,6 +167,13 @@ def run(
     if outcome.message:
         common.info(ctx, f"{outcome.status}: {outcome.message}")
     raise typer.Exit(outcome.exit_code)
+
+
+def _pref(text: str) -> tuple[float, ...]:
+    try:
+        return tuple(float(x) for x in text.replace(" ", "").split(","))
+    except ValueError:
+        common.fail_usage(f"invalid --track-prefs {text!r}: expected comma-separated numbers, e.g. 0.7,0.3")
 
 
 def _unknown_algo(name: str) -> str:

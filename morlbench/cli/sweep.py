@@ -18,6 +18,7 @@ app = typer.Typer()
 _POOL = "Local pool"
 _SLURM = "Slurm (submitit)"
 _OUT = "Output"
+_GRID = "Grid overrides"
 
 
 class Backend(str, Enum):
@@ -64,6 +65,18 @@ def sweep(
         rich_help_panel=_POOL,
     ),
     dry_run: bool = typer.Option(False, "--dry-run", help="List the runs: what would run, resume or skip."),
+    budget: Optional[str] = typer.Option(  # noqa: UP045
+        None, "--budget", "-b", help="Run every run of the sweep at this budget: smoke | cpu | paper, or a "
+        "number of env steps (default: the sweep's).", rich_help_panel=_GRID,
+    ),
+    envs: Optional[str] = typer.Option(  # noqa: UP045
+        None, "--envs", help="Comma-separated envs replacing the sweep's (every variant's too); pairs of "
+        "another action kind are skipped with a note.", rich_help_panel=_GRID,
+    ),
+    seeds: Optional[str] = typer.Option(  # noqa: UP045
+        None, "--seeds", help="Seeds replacing the sweep's: a count N (seeds 0..N-1), a list 0,3,4 or a "
+        "range 2-4.", rich_help_panel=_GRID,
+    ),
     slurm_partition: Optional[str] = typer.Option(None, help="Slurm partition.",  # noqa: UP045
                                                   rich_help_panel=_SLURM),
     slurm_time: int = typer.Option(240, min=1, help="Slurm time limit per job, minutes.",
@@ -93,9 +106,17 @@ def sweep(
 
     try:
         spec_obj = sweeps.load_sweep(spec)
+        spec_obj = spec_obj.with_overrides(
+            budget=None if budget is None else _budget_option(budget),
+            envs=None if envs is None else _envs_option(envs),
+            seeds=None if seeds is None else _seeds_option(seeds),
+        )
         plan = sweeps.plan_sweep(spec_obj, ctx.obj.results)
     except sweeps.SweepError as err:
         common.fail_usage(str(err))
+    if not plan.runs and not plan.errors:
+        common.fail_usage(f"{spec_obj.source}: no runs left{_overrides_text(spec_obj)}"
+                          + (f" ({'; '.join(plan.notes)})" if plan.notes else ""))
     if plan.errors:
         lines = "\n  ".join(plan.errors[:20])
         more = f"\n  … and {len(plan.errors) - 20} more" if len(plan.errors) > 20 else ""
@@ -109,7 +130,8 @@ def sweep(
     todo = plan.to_execute()
     counts = plan.counts()
     summary = ", ".join(f"{n} {a}" for a, n in sorted(counts.items()))
-    common.info(ctx, f"sweep {spec_obj.name}: {len(plan.runs)} runs ({summary}) -> {plan.root}")
+    common.info(ctx, f"sweep {spec_obj.name}{_overrides_text(spec_obj)}: {len(plan.runs)} runs ({summary}) "
+                     f"-> {plan.root}")
     slurm = {
         "folder": slurm_folder or plan.root / "_slurm" / spec_obj.name, "cluster": slurm_cluster.value,
         "partition": slurm_partition, "time_min": slurm_time, "mem_gb": slurm_mem_gb,
@@ -118,6 +140,88 @@ def sweep(
     pool = {"jobs": jobs or _default_jobs(threads), "threads": threads, "timeout_s": timeout,
             "gpus": _gpu_ids(gpus, todo), "slurm": slurm}
     raise typer.Exit(_execute(ctx, plan, todo, backend.value, pool, wait, as_json))
+
+
+def _budget_option(text: str) -> str | int:
+    """``--budget``: a budget name, or a number of env steps (``200k``, ``3M``)."""
+    from morlbench import sweep as sweeps
+    from morlbench.envs.specs import BUDGET_NAMES
+    from morlbench.runner.plan import UsageError, parse_steps
+
+    value = text.strip()
+    if value in BUDGET_NAMES:
+        return value
+    if value[:1].isalpha() and value[-1:].lower() not in ("k", "m"):
+        names = ", ".join(BUDGET_NAMES)
+        raise sweeps.SweepError(f"--budget: unknown budget {text!r}{sweeps._closest(value, BUDGET_NAMES)} "
+                                f"(budgets: {names}, or a number of env steps)")
+    try:
+        return parse_steps(value)
+    except UsageError as err:
+        raise sweeps.SweepError(f"--budget: {err}") from None
+
+
+def _envs_option(text: str) -> list[str]:
+    """``--envs``: comma-separated env names, each one the suite knows (short name, alias or MO-Gymnasium id)."""
+    from morlbench import envs as envmod
+    from morlbench import sweep as sweeps
+
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    if not names:
+        raise sweeps.SweepError("--envs: give at least one env, e.g. --envs dst,hopper3d")
+    if len(set(names)) != len(names):
+        raise sweeps.SweepError(f"--envs: repeated env in {text!r}")
+    for name in names:
+        try:
+            envmod.resolve(name)
+        except envmod.UnknownEnvError as err:
+            raise sweeps.SweepError(f"--envs: {err}") from None
+    return names
+
+
+def _seeds_option(text: str) -> list[int]:
+    """``--seeds``: ``N`` (seeds 0..N-1, as in a sweep file), ``0,3,4`` or ``2-4`` (inclusive)."""
+    from morlbench import sweep as sweeps
+
+    value = text.strip()
+    bad = sweeps.SweepError(f"--seeds: expected a count N, a list 0,3,4 or a range 2-4, got {text!r}")
+    parts = value.split(",") if "," in value else value.split("-", 1) if "-" in value[1:] else [value]
+    try:
+        numbers = [int(p) for p in parts if p.strip()]
+    except ValueError:
+        raise bad from None
+    if not numbers:
+        raise bad
+    if "," in value:
+        out = numbers
+    elif len(parts) == 2:
+        if len(numbers) != 2:
+            raise bad
+        if numbers[1] < numbers[0]:
+            raise sweeps.SweepError(f"--seeds: empty range {text!r} (write low-high, e.g. 0-4)")
+        out = list(range(numbers[0], numbers[1] + 1))
+    else:
+        if numbers[0] <= 0:
+            raise sweeps.SweepError(f"--seeds: the number of seeds must be positive, got {numbers[0]}")
+        out = list(range(numbers[0]))
+    if any(s < 0 for s in out):
+        raise sweeps.SweepError(f"--seeds: seeds are non-negative integers, got {text!r}")
+    if len(set(out)) != len(out):
+        raise sweeps.SweepError(f"--seeds: repeated seeds in {text!r}")
+    return out
+
+
+def _overrides_text(sweep: Any) -> str:
+    """`` (overridden: budget cpu; envs dst; seeds 0)`` or ``''``."""
+    if not sweep.overrides:
+        return ""
+    parts = []
+    for key in ("budget", "envs", "seeds"):
+        if key in sweep.overrides:
+            value = sweep.overrides[key]
+            shown = ",".join(str(v) for v in value) if isinstance(value, list) else str(value)
+            parts.append(f"{key} {shown}")
+    return " (overridden: " + "; ".join(parts) + ")"
 
 
 def _gpu_ids(text: str | None, todo: list) -> list[str]:
@@ -180,18 +284,21 @@ def _execute(ctx: typer.Context, plan: Any, todo: list, backend: str, pool: dict
 def _print_plan(ctx: typer.Context, plan: Any, as_json: bool) -> None:
     if as_json:
         typer.echo(json.dumps([
-            {"key": r.spec.key, "label": r.spec.label, "action": r.action, "note": r.note,
+            {"key": r.spec.key, "label": r.spec.label, "budget": r.spec.request.budget, "action": r.action,
+             "note": r.note,
              "run_dir": str(r.spec.run_dir)} for r in plan.runs
         ], indent=1))
         return
     from rich.table import Table
 
-    table = Table(title=f"sweep {plan.sweep.name}: {len(plan.runs)} runs in {plan.root}")
-    for col in ("#", "label", "env", "algo", "config", "seed", "action", "note"):
+    table = Table(title=f"sweep {plan.sweep.name}{_overrides_text(plan.sweep)}: {len(plan.runs)} runs in "
+                        f"{plan.root}")
+    for col in ("#", "label", "env", "algo", "config", "seed", "budget", "action", "note"):
         table.add_column(col, overflow="fold")
     for i, r in enumerate(plan.runs, 1):
         env, algo, chash, seed = r.spec.key.split("/")
-        table.add_row(str(i), r.spec.label, env, algo, chash, seed.removeprefix("seed-"), r.action, r.note)
+        table.add_row(str(i), r.spec.label, env, algo, chash, seed.removeprefix("seed-"), str(r.spec.request.budget),
+                      r.action, r.note)
     console = common.console()
     console.print(table)
     counts = ", ".join(f"{n} {a}" for a, n in sorted(plan.counts().items()))

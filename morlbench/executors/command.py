@@ -65,6 +65,9 @@ def run_argv(req: Any) -> list[str]:
         args.append("--resume")
     if getattr(req, "label", None):
         args.append(f"--label={req.label}")
+    if getattr(req, "transfer_to", ()):
+        to = req.transfer_to
+        args.append("--transfer-to=" + (to if isinstance(to, str) else ",".join(to)))
     args.append("--json")
     return args
 

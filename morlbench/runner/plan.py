@@ -29,6 +29,17 @@ MAX_STEPS = 10**12 - 1
 #: Named evaluation protocols (``--eval-protocol``).
 PROTOCOLS = ("full", "smoke")
 
+#: A tracked preference (``track_prefs``) is evaluated in this many blocks of ``curve_episodes``
+#: episodes, each block after its own ``begin_evaluation`` seed: algorithms that infer z per
+#: evaluation (morl-fb, fb) act with a fresh z sample in every block, as their training z vary, and
+#: every episode has its own reset seed. 10 blocks: at the paper budget (30 curve evaluations of 1
+#: episode) this adds 10 episodes of one λ per evaluation, ~1% of the training env steps.
+TRACK_DRAWS = 10
+
+#: Config keys added after runs were stored: left out of the config hash at these values, so the runs
+#: stored before keep their folders (any other value is hashed as usual).
+_UNHASHED_DEFAULTS: dict[str, Any] = {"record_z": 0}
+
 
 class UsageError(ValueError):
     """A request that cannot run as given (exit code 2); raised before any compute."""
@@ -64,6 +75,14 @@ class RunRequest:
         progress: show a progress bar on stderr (only when it is a terminal).
         command: the command line, for the manifest.
         label: row label for reports (e.g. a sweep variant's name); not part of the config hash.
+        track_prefs: preferences also evaluated at every learning-curve evaluation and at the end
+            (phase ``track`` of the return table, :data:`TRACK_DRAWS` × curve_episodes episodes each;
+            the paper's return-vector scatter at training stages). Only the entries with the env's
+            number of objectives apply, so one list serves a sweep over envs of several dimensions
+            (``morlbench run`` refuses an entry of another dimension). Empty: none.
+        transfer_to: envs to evaluate the final checkpoint on zero-shot after the final evaluation
+            (``morlbench eval RUN --env TARGET``, stored in ``<run>/transfer/<target>/``); a sequence or
+            a comma-separated string; not part of the config hash.
     """
 
     algo: str
@@ -88,6 +107,8 @@ class RunRequest:
     progress: bool = True
     command: tuple[str, ...] = ()
     label: str | None = None
+    track_prefs: tuple[tuple[float, ...], ...] = ()
+    transfer_to: tuple[str, ...] | str = ()
 
 
 @dataclass(frozen=True)
@@ -106,6 +127,8 @@ class RunPlan:
     config_hash: str
     run_dir: Path
     protocol: EvalProtocol = FULL_PROTOCOL
+    track_prefs: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    transfer_to: tuple[str, ...] = ()
 
     @property
     def total_steps(self) -> int:
@@ -267,6 +290,12 @@ def plan(req: RunRequest) -> RunPlan:
             check(cfg, spec.reward_dim)
         except ValueError as err:
             raise UsageError(f"--set: {err}") from None
+    check_env = getattr(algo_cls, "check_env", None)  # envs an algorithm cannot run (ref-gpi-pd's model)
+    if check_env is not None:
+        try:
+            check_env(cfg, spec.name, spec.gym_id)
+        except ValueError as err:
+            raise UsageError(str(err)) from None
     protocol = _protocol(req, schedule, spec)
     if req.eval_width <= 0:
         raise UsageError(f"eval_width must be positive, got {req.eval_width}")
@@ -290,7 +319,7 @@ def plan(req: RunRequest) -> RunPlan:
         evaluation["max_episode_steps"] = protocol.max_episode_steps
     identity = {
         "algo": req.algo,
-        "config": cfgmod.to_dict(cfg),
+        "config": {k: v for k, v in cfgmod.to_dict(cfg).items() if _UNHASHED_DEFAULTS.get(k, ...) != v},
         "env": spec.name,
         "gym_id": spec.gym_id,
         "env_kwargs": dict(spec.kwargs),
@@ -299,14 +328,56 @@ def plan(req: RunRequest) -> RunPlan:
                      "curve_episodes": schedule.curve_episodes},
         "eval": evaluation,
     }
-    chash = cfgmod.stable_hash(identity)
+    track = _track_prefs(req.track_prefs, spec.reward_dim)
+    chash = cfgmod.stable_hash({**identity, **_track_identity(track)})
     _check_results_root(Path(req.results))
     try:
         folder = results.run_dir(req.results, _env_folder(spec.name), req.algo, chash, req.seed)
     except ValueError as err:
         raise UsageError(str(err)) from None
     return RunPlan(req, spec, algo_cls, cfg, preset, budget_name, schedule, prefs, phash, chash, folder,
-                   protocol=protocol)
+                   protocol=protocol, track_prefs=track,
+                   transfer_to=_transfer_targets(req.transfer_to, algo_cls, spec))
+
+
+def _transfer_targets(given: tuple[str, ...] | str, algo_cls: Any, spec: EnvSpec) -> tuple[str, ...]:
+    """Canonical names of ``--transfer-to``; :class:`UsageError` for an env, algorithm or pair that cannot transfer."""
+    from morlbench import envs
+    from morlbench.reeval import EvalError, check_transfer
+
+    names = given.split(",") if isinstance(given, str) else list(given)
+    out: list[str] = []
+    for raw in names:
+        name = str(raw).strip()
+        if not name:
+            continue
+        try:
+            target = envs.resolve(name).name
+        except (UnknownEnvError, ValueError) as err:
+            raise UsageError(f"--transfer-to: {err.args[0] if err.args else err}") from None
+        try:
+            check_transfer(algo_cls, spec.name, target)
+        except EvalError as err:
+            raise UsageError(f"--transfer-to: {err}") from None
+        if target not in out:
+            out.append(target)
+    return tuple(out)
+
+
+def _track_identity(track: np.ndarray) -> dict[str, Any]:
+    """The tracked λ in the config hash; nothing without them (runs keep the hashes they had before)."""
+    return {"track_prefs": track.tolist()} if len(track) else {}
+
+
+def _track_prefs(given: Any, d: int) -> np.ndarray:
+    """The ``track_prefs`` entries of ``d`` objectives as a ``(k, d)`` float array; :class:`UsageError`
+    unless each of them is a λ of the simplex."""
+    rows = [list(p) for p in given or () if len(p) == d]
+    for p in rows:
+        ok = all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in p)
+        if not ok or min(p) < 0 or abs(sum(p) - 1.0) > 1e-6:
+            raise UsageError(f"invalid track_prefs entry {p}: expected {d} non-negative numbers summing to 1")
+    return np.asarray(rows, dtype=np.float64).reshape(len(rows), d)
 
 
 def _check_results_root(root: Path) -> None:

@@ -24,7 +24,8 @@ from morlbench.runner.plan import EXIT_FAILED, EXIT_OK, RunOutcome, RunPlan, Run
 from morlbench.runner.progress import Estimator, RunProgress, duration
 from morlbench.runner.provenance import _now
 from morlbench.runner.signals import StopFlag, signal_handlers
-from morlbench.runner.state import _has_rows, _Run, existing_status, is_complete
+from morlbench.runner.state import ARTIFACTS, _has_rows, _Run, existing_status, is_complete
+from morlbench.runner.transfer import run_transfers
 
 #: Seconds between two updates of the progress bar and the manifest's progress from the loop.
 _TICK_S = 0.1
@@ -42,7 +43,10 @@ def execute(p: RunPlan) -> RunOutcome:
             return RunOutcome("busy", p.run_dir, EXIT_FAILED, "another live process is executing this run")
         flag = StopFlag()
         with signal_handlers(flag):
-            return _execute_locked(p, flag)
+            outcome = _execute_locked(p, flag)
+            if outcome.status == "complete" and p.transfer_to:
+                outcome = run_transfers(p, flag, outcome)
+            return outcome
 
 
 def _failed(run: _Run, err: Exception) -> RunOutcome:
@@ -70,6 +74,7 @@ def _execute_locked(p: RunPlan, flag: StopFlag) -> RunOutcome:
     p.run_dir.mkdir(parents=True, exist_ok=True)
     results.clean_temp_files(p.run_dir)
     results.clean_temp_files(p.run_dir / results.CHECKPOINTS)
+    results.clean_temp_files(p.run_dir / ARTIFACTS)
     run = _Run(p, flag)
     try:
         run.build_algorithm()
@@ -116,8 +121,9 @@ def _estimator(run: _Run, start: int) -> Estimator:
 
 def _evaluate(run: _Run, bar: RunProgress, step: int, phase: str) -> Any:
     """One evaluation, shown on the bar and in the manifest; raises ``EvaluationInterrupted``."""
-    label = {"curve": "evaluation", "final": "final evaluation", "grid": "final evaluation (grid)"}[phase]
-    bar.phase(label, f"at step {step:,}" if phase == "curve" else "")
+    label = {"curve": "evaluation", "final": "final evaluation", "grid": "final evaluation (grid)",
+             "track": "tracked preferences"}[phase]
+    bar.phase(label, f"at step {step:,}" if phase in ("curve", "track") else "")
     eta = bar.est.eta_s
 
     def progress(done: int, total: int) -> None:
@@ -160,11 +166,9 @@ def _loop(run: _Run, start_step: int, flag: StopFlag, bar: RunProgress) -> RunOu
         if step != boundary:
             raise RuntimeError(f"{p.request.algo}.train({boundary}) returned after {step} env steps")
         if p.is_curve_step(step):
-            try:
-                if not _evaluate(run, bar, step, "curve"):
-                    return _diverged(run, step, "non-finite evaluation return")
-            except EvaluationInterrupted:
-                return _stopped(run, step, flag.signum or signal.SIGTERM)
+            stopped = _curve_evaluations(run, bar, step)
+            if stopped is not None:
+                return stopped
         if step == p.total_steps:
             return _finish(run, bar)
         if p.is_checkpoint_step(step):
@@ -213,18 +217,29 @@ def _train(run: _Run, boundary: int, bar: RunProgress, fault: Any) -> tuple[RunO
     return None, fault
 
 
+def _curve_evaluations(run: _Run, bar: RunProgress, step: int) -> RunOutcome | None:
+    """The evaluations of a learning-curve step not stored yet: ``curve``, then ``track`` (tracked λ);
+    the outcome when one diverges or is stopped."""
+    phases = ["curve"] + (["track"] if len(run.p.track_prefs) else [])
+    try:
+        for phase in phases:
+            if not _has_rows(run.returns, step, phase) and not _evaluate(run, bar, step, phase):
+                return _diverged(run, step, "non-finite evaluation return")
+    except EvaluationInterrupted:
+        return _stopped(run, step, run.flag.signum or signal.SIGTERM)
+    return None
+
+
 def _before_training(run: _Run, start_step: int, bar: RunProgress) -> RunOutcome | None:
     """Evaluations due at the start step (step 0, or a resume point stopped before its
     evaluation); the end of the run if it resumed from the final checkpoint."""
     p = run.p
-    due = ((start_step == 0 and p.schedule.eval_every > 0 and run.returns.empty)
-           or (start_step > 0 and p.is_curve_step(start_step) and not _has_rows(run.returns, start_step, "curve")))
+    due = ((start_step == 0 and p.schedule.eval_every > 0)
+           or (start_step > 0 and p.is_curve_step(start_step)))
     if due:
-        try:
-            if not _evaluate(run, bar, start_step, "curve"):
-                return _diverged(run, start_step, "non-finite evaluation return")
-        except EvaluationInterrupted:
-            return _stopped(run, start_step, run.flag.signum or signal.SIGTERM)
+        stopped = _curve_evaluations(run, bar, start_step)
+        if stopped is not None:
+            return stopped
     if start_step >= p.total_steps:
         return _finish(run, bar)
     return None
@@ -238,7 +253,7 @@ def _finish(run: _Run, bar: RunProgress) -> RunOutcome:
     """
     p = run.p
     step = p.total_steps
-    phases = ["final"] + (["grid"] if p.spec.reward_dim == 2 else [])
+    phases = ["final"] + (["grid"] if p.spec.reward_dim == 2 else []) + (["track"] if len(p.track_prefs) else [])
     todo = [ph for ph in phases if not _has_rows(run.returns, step, ph)]
     if todo:
         _checkpoint(run, bar, step)
@@ -251,6 +266,7 @@ def _finish(run: _Run, bar: RunProgress) -> RunOutcome:
         except EvaluationInterrupted:
             return _stopped(run, step, run.flag.signum or signal.SIGTERM)
         run.write_train_log()
+    run.write_artifacts()
     run.finished = True
     results.write_manifest(p.run_dir, run.manifest("complete", exit_code=EXIT_OK, finished_at=_now()))
     return RunOutcome("complete", p.run_dir, EXIT_OK)

@@ -21,9 +21,12 @@ from morlbench import results
 from morlbench.core import config as cfgmod
 from morlbench.core.seeding import SeedBundle
 from morlbench.runner.faults import _Fault, _fire_in_evaluation
-from morlbench.runner.plan import GRID_2D, RunPlan
+from morlbench.runner.plan import GRID_2D, TRACK_DRAWS, RunPlan
 from morlbench.runner.provenance import _git_info, _now, _versions
 from morlbench.runner.signals import StopFlag
+
+#: Folder of a run's artifacts (``RUN/artifacts/<name>.npz``, from the algorithm's optional ``artifacts()``).
+ARTIFACTS = "artifacts"
 
 #: Seconds between two progress records in the manifest of a running run (``morlbench list runs``);
 #: ``MORLBENCH_HEARTBEAT_S`` changes it (the tests use a fraction of a second).
@@ -103,6 +106,8 @@ class _Run:
                 "curve_prefs": p.schedule.curve_prefs,
                 "curve_episodes": p.schedule.curve_episodes,
                 "checkpoint_every": p.schedule.checkpoint_every,
+                **({"track_prefs": p.track_prefs.tolist(), "track_episodes": TRACK_DRAWS * p.schedule.curve_episodes}
+                   if len(p.track_prefs) else {}),
             },
             "eval": {
                 "protocol": p.protocol.name,
@@ -191,9 +196,23 @@ class _Run:
         frame = pd.DataFrame(self.log_rows) if self.log_rows else pd.DataFrame({"step": [], "wall_s": []})
         results.atomic_write_parquet(self.dir / results.TRAIN_LOG, frame)
 
+    def write_artifacts(self) -> None:
+        """Write what the algorithm's optional ``artifacts()`` returns, ``{name: {key: array}}``, as
+        ``artifacts/<name>.npz`` (atomically); algorithms without the method write nothing."""
+        import io
+
+        get = getattr(self.algo, "artifacts", None)
+        for name, arrays in (get() if get is not None else {}).items():
+            buf = io.BytesIO()
+            np.savez(buf, **arrays)
+            results.atomic_write_bytes(self.dir / ARTIFACTS / f"{results.check_name(name, 'artifact name')}.npz",
+                                       buf.getvalue())
+
     def eval_size(self, phase: str) -> tuple[np.ndarray, int]:
-        """``(prefs, episodes)`` of an evaluation of ``phase`` (curve | final | grid)."""
+        """``(prefs, episodes)`` of an evaluation of ``phase`` (curve | final | grid | track)."""
         p = self.p
+        if phase == "track":
+            return p.track_prefs, TRACK_DRAWS * p.schedule.curve_episodes
         if phase == "final":
             return p.prefs, p.protocol.episodes
         if phase == "grid":  # the 21-point grid of a 2-objective env, for front plots
@@ -225,20 +244,25 @@ class _Run:
             self.fault, fault = fault, None
         if fault is not None:
             stop = _fire_in_evaluation(fault, self.flag, stop)
-        res = evaluate(
-            self.algo.act,
-            lambda: envs.make(p.spec),
-            prefs,
-            episodes,
-            gamma=p.spec.gamma,
-            max_episode_steps=horizon,
-            width=width,
-            select=getattr(self.algo, "policy_ids", None),
-            observe=getattr(self.algo, "observe", None),
-            envs=self.eval_envs,
-            stop=stop,
-            progress=progress,
-        )
+        def rollouts(block_prefs: np.ndarray, block_episodes: int, reset_seeds: np.ndarray | None = None,
+                     block_progress: Callable[[int, int], None] | None = progress) -> Any:
+            return evaluate(
+                self.algo.act,
+                lambda: envs.make(p.spec),
+                block_prefs,
+                block_episodes,
+                gamma=p.spec.gamma,
+                max_episode_steps=horizon,
+                width=width,
+                reset_seeds=reset_seeds,
+                select=getattr(self.algo, "policy_ids", None),
+                observe=getattr(self.algo, "observe", None),
+                envs=self.eval_envs,
+                stop=stop,
+                progress=block_progress,
+            )
+
+        res = self._track(step, prefs, rollouts, begin, progress) if phase == "track" else rollouts(prefs, episodes)
         self.wall["eval_s"] += res.wall_s
         self.wall["eval_env_steps"] += res.env_steps
         rows = results.returns_frame(
@@ -251,6 +275,30 @@ class _Run:
             self.returns = rows
         self.write_returns()
         return _Evaluated(res)
+
+    def _track(self, step: int, prefs: np.ndarray, rollouts: Callable[..., Any], begin: Any,
+               progress: Callable[[int, int], None] | None) -> Any:
+        """The ``track`` evaluation: :data:`TRACK_DRAWS` blocks of ``curve_episodes`` episodes per λ, each
+        after its own ``begin_evaluation`` seed (a fresh test-time z sample) and with its own reset seeds."""
+        from morlbench.evaluation import EvalResult
+
+        e = self.p.schedule.curve_episodes
+        total = TRACK_DRAWS * len(prefs) * e
+        parts = []
+        for k in range(TRACK_DRAWS):
+            if begin is not None:
+                begin(self.seeds.int("track", step, k))
+            done = k * len(prefs) * e
+
+            def block_progress(n: int, _total: int, done: int = done) -> None:
+                if progress is not None:
+                    progress(done + n, total)
+
+            parts.append(rollouts(prefs, e, np.arange(k * e, (k + 1) * e), block_progress))
+        return EvalResult(
+            np.concatenate([r.returns for r in parts], axis=1), np.concatenate([r.disc_returns for r in parts], axis=1),
+            np.concatenate([r.lengths for r in parts], axis=1), parts[0].policy_ids,
+            sum(r.env_steps for r in parts), sum(r.wall_s for r in parts))
 
     def checkpoint(self, step: int) -> None:
         import torch
@@ -272,6 +320,7 @@ class _Run:
                 "config_hash": self.p.config_hash,
             },
         )
+        self.write_artifacts()
         self.last_checkpoint = step
 
     def missing_curve_steps(self, frame: pd.DataFrame, step: int) -> list[int]:
