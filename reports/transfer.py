@@ -14,6 +14,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import textwrap
 from collections import defaultdict
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -228,7 +229,9 @@ def transfer_figure(rows: Sequence[TransferRow]) -> Any:
                 if paper is not None:
                     scale = 10.0 ** (_paper_power(target, metric) - k)
                     ax.errorbar(x, paper[0] * scale, yerr=paper[1] * scale, fmt="D", color="black", capsize=3)
-            ax.set_xticks(range(len(sub)), [r.label for r in sub])
+            short = [algo_of(r.label) for r in sub]  # the legend holds the full labels
+            ticks = short if len(set(short)) == len(short) else [textwrap.fill(r.label, 16) for r in sub]
+            ax.set_xticks(range(len(sub)), ticks)
             ax.set_title(f"{source} → {target}: {metric.upper()}")
             ax.set_ylabel(f"{metric.upper()} ({times_ten(k)})" if k else metric.upper())
     from matplotlib.lines import Line2D

@@ -433,8 +433,12 @@ def test_ref_gpi_budget_iterations_and_gpi_act(name):
     assert algo.agent.dyna == (name == "ref-gpi-pd") and algo.agent.gpi_pd == (name == "ref-gpi-pd")
     internal = handle.counter.internal_steps
     handle.counter.allowance = n + 63
-    list(algo.train(n + 63))  # completes the third iteration: its M is evaluated
+    support = {tuple(np.round(w, 6)) for w in algo.support}
+    behaviour = set()
+    for _ in algo.train(n + 63):  # completes the third iteration: its M is evaluated
+        behaviour.add(tuple(np.round(algo.tensor_w.numpy(), 6)))
     assert handle.counter.steps == n + 63 and algo.phase == "select"
+    assert behaviour <= support and len(behaviour) > 1, "a new behaviour weight from M after every episode"
     assert handle.counter.internal_steps > internal
     with pytest.raises(BudgetExceeded):
         list(algo.train(n + 64))
