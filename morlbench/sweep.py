@@ -536,6 +536,17 @@ def run_state(run_dir: Path) -> tuple[str, str]:
     return "resume", f"{status}{since}"
 
 
+def _missing_transfers(run_dir: Path, targets: Sequence[str]) -> list[str]:
+    """The zero-shot transfer targets of a complete run with no stored evaluation (the run then resumes:
+    a complete run given ``--transfer-to`` only evaluates the missing targets)."""
+    if not targets:
+        return []
+    from morlbench import reeval
+
+    names = targets.split(",") if isinstance(targets, str) else list(targets)
+    return [t for t in names if t and reeval.read_transfer(reeval.transfer_dir(run_dir, t)) is None]
+
+
 def _checkpoint_steps(run_dir: Path) -> list[int]:
     folder = run_dir / results.CHECKPOINTS
     if not folder.is_dir():
@@ -580,6 +591,10 @@ def plan_sweep(sweep: Sweep, results_root: str | Path) -> SweepPlan:
     runs = []
     for run_dir, (req, labels) in by_dir.items():
         action, note = run_state(run_dir)
+        if action == "skip" and note == "complete":
+            missing = _missing_transfers(run_dir, getattr(req, "transfer_to", ()) or ())
+            if missing:
+                action, note = "resume", f"complete; transfer evaluation on {', '.join(missing)} not stored"
         runs.append(PlannedRun(RunSpec(req, run_dir, "+".join(labels), action), note))
     return SweepPlan(sweep, root, runs, notes, errors)
 

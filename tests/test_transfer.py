@@ -270,3 +270,17 @@ def test_transfer_sweep_at_smoke_budget_end_to_end(tmp_path):
     rows = [line.split(" | ")[0] for line in md.splitlines() if line.startswith("| ") and "algorithm" not in line
             and not line.startswith("|:")]
     assert rows == ["| fb [smoke]", "| morl-fb [smoke]"] * 2
+    # A complete run whose transfer evaluation is missing is resumed by the sweep, for that target only.
+    import shutil
+
+    shutil.rmtree(runs[0] / "transfer" / "hopper4d")
+    dry = invoke([f"--results={tmp_path}", "sweep", "transfer", "--budget", "smoke", "--seeds", "1", "--dry-run",
+                  "--json"])
+    actions = {r["key"].split("/")[1]: (r["action"], r["note"]) for r in json.loads(dry.output)}
+    algo0 = runs[0].parent.parent.name
+    assert actions[algo0][0] == "resume" and "hopper4d" in actions[algo0][1], actions
+    assert all(a == "skip" for k, (a, _) in actions.items() if k != algo0), actions
+    res = invoke([f"--results={tmp_path}", "-q", "sweep", "transfer", "--budget", "smoke", "--seeds", "1",
+                  "--backend", "debug"])
+    assert res.exit_code == 0, res.output
+    assert (runs[0] / "transfer" / "hopper4d" / "transfer.json").exists()

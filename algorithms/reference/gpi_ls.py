@@ -3,7 +3,7 @@ and ``gpi_pd_continuous_action.py``, class ``GPIPDContinuousAction``, release 1.
 its ``GPILS`` / ``GPILSContinuousAction`` subclasses: ``dyna = False``, and ``gpi_pd = False`` for discrete
 actions), driven under morlbench's protocol: the reference for ``gpi-ls``.
 
-The driver is ``ref-gpi-pd``'s (``morlbench/algorithms/reference/gpi_pd.py``, whose module docstring says
+The driver is ``ref-gpi-pd``'s (``algorithms/reference/gpi_pd.py``, whose module docstring says
 how the reference's weight selection, iterations, support evaluations and ``eval(obs, w)`` are run, and
 every deviation from its ``train()``): exact budget with iterations until it ends, no logging-only
 evaluations, seeds from the run's seeds, no resume (a resumed run restarts from step 0 and its manifest

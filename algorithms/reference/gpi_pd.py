@@ -45,7 +45,11 @@ Deviations from the reference's ``train()``, and why:
   continues with the last training set.
 - **No logging-only work**: the ``equally_spaced_weights`` front evaluations and the ``eval_freq``
   policy evaluations that ``train()`` runs only when logging are skipped (they never change training).
-- **Seeds**: Python's (``random.choice`` of the behaviour weight, batch weight mixes), NumPy's
+- **The behaviour weight drawn after each episode** is a uniform draw from M, as the reference's
+  ``random.choice``, but from a generator of its own seeded from the run's seeds: the reference uses
+  Python's global generator (shared with its batch-weight mixes), and algorithm code draws only from
+  explicit generators. The distribution is the reference's; the exact stream differs.
+- **Seeds**: Python's (the batch weight mixes of ``update``), NumPy's
   (prioritised sampling, the ensemble's holdout split and elites) and torch's (dropout, Gaussian noise,
   the ensemble's samples) global generators, the agent's ``seed`` (its ε-greedy draws), the action
   space's warm-up sampler and the first reset of the training and evaluation envs come from the run's
@@ -88,6 +92,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from dataclasses import dataclass
+from random import Random
 from typing import Any, ClassVar
 
 import numpy as np
@@ -352,6 +357,7 @@ class RefGPIPD:
         with silenced():
             self.ls = LinearSupport(num_objectives=info.reward_dim, epsilon=None)
         self.env.action_space.seed(seed)
+        self._behaviour = Random(seeds.int("ref-behaviour-weight"))  # the reference: the global random.choice
         self._reset_seed: int | None = seed
         self.eval_env = env.make(internal=True)
         self.eval_env.reset(seed=seeds.int("ref-eval-env", bits=31))
@@ -486,7 +492,7 @@ class RefGPIPD:
         if terminated or truncated:
             self.obs, _ = self.env.reset()
             agent.num_episodes += 1
-            weight = _choice(self.support)
+            weight = self._behaviour.choice(self.support)
             self.tensor_w = torch.tensor(weight).float().to(agent.device)
         else:
             self.obs = next_obs
@@ -536,12 +542,6 @@ class RefGPIPD:
         raise RuntimeError(f"{type(self.cfg).name} cannot resume from a checkpoint (morl-baselines cannot save "
                            "its state); the runner restarts it from step 0")
 
-
-def _choice(items: list[np.ndarray]) -> np.ndarray:
-    """``random.choice`` from Python's global generator, as the reference draws the behaviour weight."""
-    import random
-
-    return random.choice(items)
 
 
 def _alias_dst_module() -> None:
