@@ -276,7 +276,8 @@ MUTATIONS: list[Mutation] = [
     ),
     Mutation(
         "morl-fb-cosine-weighting-ignored", "algorithms/morl_fb.py",
-        "pref, n) if self.cfg.eval_cosine_weighting", "pref, n) if True",
+        "cosine = self.cfg.eval_cosine_weighting and self._relabel is None",
+        "cosine = self._relabel is None",
         (f"{_SWITCHES}::test_morl_fb_eval_cosine_weighting_draws_the_inference_sample",),
         "eval_cosine_weighting = false still draws the test-time sample by cosine weight",
     ),
@@ -321,7 +322,8 @@ MUTATIONS: list[Mutation] = [
     # ---- runner and checkpoints
     Mutation(
         "rotation-counts-corrupt-files", "morlbench/checkpoint.py",
-        "            if old != step and not _sound(self.file(old)):\n                self.quarantine(old)\n                continue\n",
+        "            if old != step and not _sound(self.file(old)):\n"
+        "                self.quarantine(old)\n                continue\n",
         "",
         ("tests/unit/test_checkpoint_rotation.py",),
         "rotation counts a truncated checkpoint among the newest and deletes a good one",
