@@ -334,6 +334,32 @@ MUTATIONS: list[Mutation] = [
         ("tests/test_signals.py::test_a_stop_signal_in_training_checkpoints_and_exits_within_seconds",),
         "a closed terminal (SIGHUP) kills the run instead of checkpointing it",
     ),
+    # ---- zero-shot transfer and z recording
+    Mutation(
+        "relabel-height-from-angle", "envs/relabel.py",
+        '"height": Term("height", obs=0,', '"height": Term("height", obs=1,',
+        ("tests/test_transfer.py::test_relabelling_equals_the_target_envs_reward",
+         "tests/test_transfer.py::test_relabelling_by_hand_on_one_transition"),
+        "the height objective read from the torso angle (the official release's transfer bug)",
+    ),
+    Mutation(
+        "morl-fb-transfer-z-not-relabelled", "algorithms/morl_fb.py",
+        "return self._infer(pref[None], idx, relabel=True)[0]", "return self._infer(pref[None], idx, relabel=False)[0]",
+        ("tests/test_transfer.py::test_test_time_z_uses_relabelled_rewards",),
+        "test-time z of a transferred morl-fb run is inferred from the source rewards",
+    ),
+    Mutation(
+        "fb-transfer-z-not-relabelled", "algorithms/fb.py",
+        "if self._relabel is not None:", "if False:",
+        ("tests/test_transfer.py::test_test_time_z_uses_relabelled_rewards",),
+        "test-time z of a transferred fb run is inferred from the source rewards",
+    ),
+    Mutation(
+        "zrecord-reservoir-slot", "morlbench/core/zrecord.py",
+        "keep = rev[first]", "keep = keep[first]",
+        ("tests/test_zdist.py::test_reservoir_fills_then_replaces_the_drawn_slot_with_the_last_row_winning",),
+        "the z reservoir keeps the first of several rows drawn for one slot",
+    ),
     # ---- shared cores of the baselines
     Mutation(
         "twin-scalarised-argmax", "morlbench/core/sac.py",

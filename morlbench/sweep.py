@@ -125,6 +125,11 @@ class Sweep:
                        seeds: Sequence[int] | None = None) -> Sweep:
         """This sweep with its budget, envs or seeds replaced everywhere (top level and every variant).
 
+        ``envs`` replaces the top-level envs; a variant that names its own envs (the ``experts`` sweep's
+        per-env weight grids) keeps those of them that ``envs`` lists and is dropped when none is left,
+        so that ``--envs hopper3d`` restricts such a sweep instead of running hopper3d's variants
+        everywhere.
+
         Raises:
             SweepError: an empty or malformed value (values are checked as in a sweep file).
         """
@@ -144,7 +149,17 @@ class Sweep:
             done["seeds"] = list(changes["seeds"])
         if not changes:
             return self
-        variants = tuple(dataclasses.replace(v, **var_changes) for v in self.variants)
+        variants = []
+        for v in self.variants:
+            own = dict(var_changes)
+            if envs is not None and v.envs is not None:
+                wanted = {_env_name(e) for e in changes["envs"]}
+                kept = tuple(e for e in v.envs if _env_name(e) in wanted)
+                if not kept:
+                    continue
+                own["envs"] = kept
+            variants.append(dataclasses.replace(v, **own))
+        variants = tuple(variants)
         return dataclasses.replace(self, variants=variants, overrides=done, **changes)
 
     def selected_algos(self) -> tuple[list[str], bool]:
@@ -545,6 +560,16 @@ def _missing_transfers(run_dir: Path, targets: Sequence[str]) -> list[str]:
 
     names = targets.split(",") if isinstance(targets, str) else list(targets)
     return [t for t in names if t and reeval.read_transfer(reeval.transfer_dir(run_dir, t)) is None]
+
+
+def _env_name(name: str) -> str:
+    """The short name of an env (aliases resolved); the name itself when it does not resolve."""
+    from morlbench import envs
+
+    try:
+        return envs.resolve(name).name
+    except Exception:  # an unknown name is reported where the runs are planned
+        return name
 
 
 def _checkpoint_steps(run_dir: Path) -> list[int]:

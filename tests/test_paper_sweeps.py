@@ -103,6 +103,16 @@ def test_overrides_replace_budget_envs_and_seeds_of_every_variant(tmp_path):
     assert {r["key"] for r in at_paper}.isdisjoint(r["key"] for r in at_cpu)
 
 
+def test_overridden_envs_restrict_variants_that_name_their_own_envs(tmp_path):
+    # experts: one variant per (env, λ) of a per-env grid; --envs hopper3d keeps hopper3d's 4 (d = 3)
+    code, rows, _ = _dry(tmp_path, "experts", "--budget", "smoke", "--envs", "hopper3d", "--seeds", "1")
+    assert code == 0 and len(rows) == 4 and {r["key"].split("/")[0] for r in rows} == {"hopper3d"}
+    _, rows, _ = _dry(tmp_path, "experts", "--envs", "hopper3d,halfcheetah2d", "--seeds", "1")
+    assert len(rows) == 4 + 6
+    res = invoke([f"--results={tmp_path}", "sweep", "experts", "--envs", "dst", "--dry-run"])
+    assert res.exit_code == 2 and "no runs left" in res.output
+
+
 def test_overridden_envs_skip_pairs_of_another_action_kind(tmp_path):
     res = invoke([f"--results={tmp_path}", "sweep", "constrained-prefs", "--envs", "dst", "--seeds", "1",
                   "--dry-run"])
@@ -118,6 +128,10 @@ def test_sweep_with_overrides_keeps_the_file_sweep_unchanged():
     small = base.with_overrides(budget="smoke", envs=["dst"], seeds=[0])
     assert small.overrides == {"budget": "smoke", "envs": ["dst"], "seeds": [0]}
     assert all(v.envs == ("dst",) and v.seeds == (0,) and v.budget == "smoke" for v in small.variants)
+    # the z_dim variants name their own env (hopper3d): --envs dst drops them instead of moving them
+    assert len(small.variants) == len([v for v in base.variants if v.envs is None]) < len(base.variants)
+    both = base.with_overrides(envs=["dst", "hopper"])
+    assert [v.envs for v in both.variants if v.label.startswith("z_dim")] == [("hopper3d",)] * 4
     assert base.budget == "paper" and base.overrides == {} and base.variants[-1].envs == ("hopper3d",)
     assert base.with_overrides() is base
 
