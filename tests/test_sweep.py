@@ -459,6 +459,16 @@ def test_validate_reports_problems_and_passes_a_clean_store(tmp_path, monkeypatc
     assert invoke([f"--results={root}", "validate"]).exit_code == 1
 
 
+@pytest.mark.skipif(registry.reference_available(), reason="checks the message shown without the reference extra")
+def test_validate_lists_ref_runs_without_the_extra_as_notes_naming_the_install(tmp_path):
+    res = invoke([f"--results={tmp_path / 'none'}", "validate", "fidelity", "--json"])  # no store: the file only
+    assert res.exit_code == 0, res.output
+    notes = [n["note"] for n in json.loads(res.stdout)["notes"] if "ref-" in n["note"]]
+    assert len(notes) >= 7 and all('pip install -e ".[reference]"' in n for n in notes)
+    shown = invoke([f"--results={tmp_path / 'none'}", "-v", "validate", "fidelity"])
+    assert '".[reference]"' in shown.output  # not swallowed as rich markup
+
+
 # ---------------------------------------------------------------------------- bad input
 
 

@@ -74,8 +74,11 @@ def _check_sweeps(names: list[str], root: Path, problems: list[list[str]],
             problems.append(["sweep", name, str(err)])
             continue
         plans.append(plan)
+        from morlbench import registry
+
         for error in plan.errors:
-            problems.append(["sweep", spec.source, error])
+            # a ref-* run without the optional extra is not a fault of the file: a note naming the install
+            (notes if registry.REFERENCE_HINT in error else problems).append(["sweep", spec.source, error])
         for note in plan.notes:
             notes.append(["sweep", spec.source, note])
         if spec.source.startswith("sweeps/") and spec.name != Path(spec.source).stem:
@@ -161,6 +164,7 @@ def _check_seed_counts(cells: dict[tuple[str, str, str], set[int]], notes: list[
 
 def _print(problems: list[list[str]], notes: list[list[str]], verbose: bool) -> None:
     from rich.table import Table
+    from rich.text import Text
 
     console = common.console()
     if notes and (verbose or not problems):
@@ -168,14 +172,14 @@ def _print(problems: list[list[str]], notes: list[list[str]], verbose: bool) -> 
         for col in ("area", "item", "note"):
             table.add_column(col, overflow="fold")
         for row in notes:
-            table.add_row(*row)
+            table.add_row(*(Text(c) for c in row))  # Text: "[reference]" is not rich markup
         console.print(table)
     if problems:
         table = Table(title=f"{len(problems)} problems")
         for col in ("area", "item", "problem"):
             table.add_column(col, overflow="fold")
         for row in problems:
-            table.add_row(*row)
+            table.add_row(*(Text(c) for c in row))
         console.print(table)
         console.print(f"morlbench validate: {len(problems)} problems")
     else:
