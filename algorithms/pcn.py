@@ -116,6 +116,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from morlbench.core import commands
 from morlbench.core.archive import ParetoArchive, non_dominated_mask
 from morlbench.core.nets import RunningMeans
 from morlbench.core.protocol import EnvHandle
@@ -333,8 +334,8 @@ class PCN:
         if not self.discrete:
             self.low = np.asarray(info.action_low, dtype=np.float32)
             self.high = np.asarray(info.action_high, dtype=np.float32)
-        self.max_return = self._resolve_max_return()
-        self.scaling = self._resolve_scaling()
+        self.max_return = commands.max_return(self.info, self.cfg.max_return)
+        self.scaling = commands.scaling(self.info, self.cfg.scaling_factor)
         # Network init uses the global torch RNG, seeded by the runner right before construction.
         self.model = CommandPolicy(info.obs_dim, d, info.action_dim, cfg.hidden, self.scaling,
                                    self.discrete).to(self.device)
@@ -362,25 +363,6 @@ class PCN:
         self._archive_commands: tuple[np.ndarray, np.ndarray] | None = None
         self._rows: dict[str, Any] | None = None  # the commands of the rows of the last act call
         self._window = RunningMeans()
-
-    def _resolve_max_return(self) -> np.ndarray:
-        d = self.info.reward_dim
-        value = self.cfg.max_return if self.cfg.max_return is not None else self.info.max_return
-        if value is None:
-            return np.full(d, np.inf, dtype=np.float32)
-        if len(value) != d:
-            raise ValueError(f"max_return has {len(value)} values, {self.info.name} has {d} objectives")
-        return np.asarray(value, dtype=np.float32)
-
-    def _resolve_scaling(self) -> np.ndarray:
-        d, horizon = self.info.reward_dim, float(self.info.max_episode_steps)
-        if self.cfg.scaling_factor is not None:
-            if len(self.cfg.scaling_factor) != d + 1:
-                raise ValueError(f"scaling_factor needs d + 1 = {d + 1} values (returns, then the horizon), "
-                                 f"got {len(self.cfg.scaling_factor)}")
-            return np.asarray(self.cfg.scaling_factor, dtype=np.float32)
-        scale = self.info.return_scale if self.info.return_scale is not None else (horizon,) * d
-        return np.asarray([1.0 / s for s in scale] + [1.0 / horizon], dtype=np.float32)
 
     # -- the buffer --------------------------------------------------------------------------
     def _returns(self) -> np.ndarray:

@@ -65,6 +65,7 @@ import numpy as np
 import torch
 
 from morlbench.algorithms.reference._common import quiet, require_reference, seed_globals
+from morlbench.core import commands
 from morlbench.core.archive import ParetoArchive, non_dominated_mask
 from morlbench.core.protocol import EnvHandle
 from morlbench.core.seeding import SeedBundle
@@ -142,9 +143,10 @@ class RefPCN:
         self.info = info = env.info
         self.env = env.make()
         seed = seed_globals(seeds)
-        self.max_return = self._max_return()
+        self.max_return = commands.max_return(info, cfg.max_return)  # the same command scale as pcn's
         self.agent = PCN(
-            self.env, scaling_factor=self._scaling(), learning_rate=cfg.learning_rate, gamma=cfg.gamma,
+            self.env, scaling_factor=commands.scaling(info, cfg.scaling_factor), learning_rate=cfg.learning_rate,
+            gamma=cfg.gamma,
             batch_size=cfg.batch_size, hidden_dim=cfg.hidden_dim, noise=cfg.noise, log=False, seed=seed,
             device=device,
         )
@@ -171,24 +173,6 @@ class RefPCN:
         self.archive = ParetoArchive(info.reward_dim)
         self._archive_key: tuple[int, int] | None = None
         self._rows: dict[str, Any] | None = None
-
-    def _max_return(self) -> np.ndarray:
-        d = self.info.reward_dim
-        value = self.cfg.max_return if self.cfg.max_return is not None else self.info.max_return
-        if value is None:
-            return np.full(d, np.inf, dtype=np.float32)
-        if len(value) != d:
-            raise ValueError(f"max_return has {len(value)} values, {self.info.name} has {d} objectives")
-        return np.asarray(value, dtype=np.float32)
-
-    def _scaling(self) -> np.ndarray:
-        d, horizon = self.info.reward_dim, float(self.info.max_episode_steps)
-        if self.cfg.scaling_factor is not None:
-            if len(self.cfg.scaling_factor) != d + 1:
-                raise ValueError(f"scaling_factor needs d + 1 = {d + 1} values, got {len(self.cfg.scaling_factor)}")
-            return np.asarray(self.cfg.scaling_factor, dtype=np.float32)
-        scale = self.info.return_scale if self.info.return_scale is not None else (horizon,) * d
-        return np.asarray([1.0 / s for s in scale] + [1.0 / horizon], dtype=np.float32)
 
     @property
     def warmup_steps(self) -> int:
