@@ -139,6 +139,14 @@ class Algorithm(Protocol):
     An algorithm may also provide ``warmup_steps`` (an ``int`` attribute or property): the env
     steps before its first update. The harness uses it only to label its progress bar and to
     leave the fast warm-up out of its time estimates.
+
+    Further optional hooks the harness looks up by name (absent: not used):
+    ``begin_evaluation(seed)`` before every evaluation (test-time inference, e.g. FB's z);
+    ``policy_ids(prefs)`` the archived policy / command id per row (stored with the returns);
+    ``observe(rewards, ended, kept)`` after each step of the rows of the last ``act`` call (PCN's command
+    update); ``artifacts()`` → ``{name: {key: array}}`` written as ``RUN/artifacts/<name>.npz`` at every
+    checkpoint and at the end (morl-fb's recorded z); ``set_reward_relabel(relabel, reward_dim)``
+    zero-shot transfer to another objective space (``morlbench eval RUN --env TARGET``).
     """
 
     Config: ClassVar[type]
