@@ -604,27 +604,14 @@ class PCN:
         row uses its λ's command as is.
         """
         _, desired, horizon = self._selection(prefs)
-        rows = self._rows
-        if rows is not None and rows["observed"] and len(rows["fresh"]) == len(obs):
-            going = ~rows["fresh"]
-            desired[going], horizon[going] = rows["return"][going], rows["horizon"][going]
-        self._rows = {"return": desired, "horizon": horizon, "fresh": np.zeros(len(obs), dtype=bool),
-                      "observed": False}
+        self._rows = commands.continue_rows(self._rows, desired, horizon, len(obs))
         return self.greedy(obs, desired, horizon)
 
     def observe(self, rewards: np.ndarray, ended: np.ndarray, kept: np.ndarray) -> None:
         """The evaluator's report after a step of the rows of the last :meth:`act` call: update
         their commands, mark the rows whose episode ended as new, drop the rows not kept."""
-        rows = self._rows
-        if rows is None or self.cfg.command_eval != "updated" or len(rows["fresh"]) != len(rewards):
-            self._rows = None
-            return
-        r = np.asarray(rewards, dtype=np.float32).reshape(len(rewards), -1)
-        desired = np.minimum(rows["return"] - r, self.max_return).astype(np.float32)
-        horizon = np.maximum(rows["horizon"] - 1.0, 1.0).astype(np.float32)
-        kept = np.asarray(kept, dtype=bool)
-        self._rows = {"return": desired[kept], "horizon": horizon[kept],
-                      "fresh": np.asarray(ended, dtype=bool)[kept], "observed": True}
+        updated = self.cfg.command_eval == "updated"
+        self._rows = commands.observed_rows(self._rows, rewards, ended, kept, self.max_return) if updated else None
 
     _RNGS = ("reset_rng", "explore_rng", "sample_rng", "command_rng")
 

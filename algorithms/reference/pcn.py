@@ -306,12 +306,7 @@ class RefPCN:
     def act(self, obs: np.ndarray, prefs: np.ndarray) -> np.ndarray:
         """The reference's greedy ``_act`` under each row's command (updated through :meth:`observe`)."""
         _, desired, horizon = self._selection(prefs)
-        rows = self._rows
-        if rows is not None and rows["observed"] and len(rows["fresh"]) == len(obs):
-            going = ~rows["fresh"]
-            desired[going], horizon[going] = rows["return"][going], rows["horizon"][going]
-        self._rows = {"return": desired, "horizon": horizon, "fresh": np.zeros(len(obs), dtype=bool),
-                      "observed": False}
+        self._rows = commands.continue_rows(self._rows, desired, horizon, len(obs))
         o = np.asarray(obs, dtype=np.float32).reshape(len(obs), -1)
         out = [self.agent._act(o[i], desired[i], horizon[i], eval_mode=True) for i in range(len(o))]
         if self.info.discrete:
@@ -320,16 +315,7 @@ class RefPCN:
 
     def observe(self, rewards: np.ndarray, ended: np.ndarray, kept: np.ndarray) -> None:
         """The evaluator's report after a step: update each row's command as ``_run_episode`` does."""
-        rows = self._rows
-        if rows is None or len(rows["fresh"]) != len(rewards):
-            self._rows = None
-            return
-        r = np.asarray(rewards, dtype=np.float32).reshape(len(rewards), -1)
-        desired = np.clip(rows["return"] - r, None, self.max_return).astype(np.float32)
-        horizon = np.maximum(rows["horizon"] - 1.0, 1.0).astype(np.float32)
-        kept = np.asarray(kept, dtype=bool)
-        self._rows = {"return": desired[kept], "horizon": horizon[kept],
-                      "fresh": np.asarray(ended, dtype=bool)[kept], "observed": True}
+        self._rows = commands.observed_rows(self._rows, rewards, ended, kept, self.max_return)
 
     def state_dict(self) -> dict[str, Any]:
         """Only the step count: the reference has no resumable state (see ``resumable``)."""
